@@ -1,0 +1,41 @@
+# datas: two commands set everything up on a fresh machine with Python 3.11+.
+#   make demo   the main job on the bundled fixture flight (report in out/demo/)
+#   make test   the test suite
+# Both create .venv and install the package with its extras first.
+
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-stamp
+
+.PHONY: all venv demo test bench lint format clean
+
+all: test
+
+$(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "datas needs Python 3.11 or newer; set PYTHON=python3.11")'
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[all]'
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/datas demo --out out/demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/python -m bench
+
+lint: $(STAMP)
+	$(BIN)/ruff check datas tests bench fixtures
+	$(BIN)/ruff format --check datas tests bench fixtures
+
+format: $(STAMP)
+	$(BIN)/ruff format datas tests bench fixtures
+
+clean:
+	rm -rf $(VENV) out build *.egg-info .pytest_cache .ruff_cache

@@ -1,0 +1,4 @@
+from datas.cli import main
+import sys
+
+sys.exit(main())

@@ -1,0 +1,196 @@
+"""The `datas` command: the only place that prints or exits.
+
+Exit status: 0 on success, 2 on bad usage (argparse), 1 on failure with one line
+``datas: error: <message>`` on stderr. ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import traceback
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from datas.errors import DatasError
+
+__all__ = ["main", "build_parser"]
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+def _fmt_s(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+# -- check ------------------------------------------------------------------------------
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from datas.flight import check_flight
+    from datas.gpstime import gpst_ns_to_utc_datetime
+
+    report = check_flight(args.flight)
+    if args.json:
+        text = json.dumps(report.to_json(), indent=2)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).write_text(text + "\n")
+    out = Console(highlight=False, width=None if sys.stdout.isatty() else 140)
+    if args.json != "-":
+        table = Table(title=f"{report.path}", title_justify="left")
+        for col in (
+            "topic",
+            "schema",
+            "count",
+            "rate Hz",
+            "nominal",
+            "span s",
+            "gaps",
+            "longest gap s",
+        ):
+            table.add_column(col, justify="left" if col in ("topic", "schema") else "right")
+        for t in report.topics:
+            span = None if t.first_gpst_s is None else (t.last_gpst_s or 0.0) - t.first_gpst_s
+            table.add_row(
+                t.topic,
+                t.schema,
+                str(t.count),
+                "-" if t.rate_hz is None else f"{t.rate_hz:.3g}",
+                "-" if t.nominal_rate_hz is None else f"{t.nominal_rate_hz:g}",
+                "-" if span is None else f"{span:.1f}",
+                str(t.gaps),
+                f"{t.longest_gap_s:.2f}" if t.gaps else "-",
+            )
+        out.print(table)
+        span = report.span_s
+        if span is not None:
+            start = gpst_ns_to_utc_datetime(int(span[0] * 1e9))
+            out.print(
+                f"time span: GPST {span[0]:.3f} to {span[1]:.3f} s "
+                f"({span[1] - span[0]:.1f} s; starts {start:%Y-%m-%d %H:%M:%S} UTC)"
+            )
+        for name, record in sorted(report.metadata.items()):
+            out.print(f"metadata {name}: " + ", ".join(f"{k}={v}" for k, v in record.items()))
+        if report.violations:
+            out.print(f"[bold red]{len(report.violations)} contract violation(s):[/]")
+            for v in report.violations:
+                out.print(f"  - {v}")
+        else:
+            out.print("[green]contract: ok[/]")
+    if not report.ok:
+        raise DatasError(f"{report.path}: {len(report.violations)} contract violation(s)")
+    return 0
+
+
+def _add_check(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "check",
+        help="topics, counts, rates, time span, gaps and contract violations of a flight file",
+        description="Summarise a flight file and check it against the flight-file contract. "
+        "Exits 1 when the file breaks the contract or is truncated.",
+    )
+    p.add_argument("flight", type=Path, help="the MCAP flight file")
+    p.add_argument("--json", metavar="FILE", help="also write the report as JSON ('-' for stdout)")
+    p.set_defaults(handler=_cmd_check)
+
+
+# -- recover ----------------------------------------------------------------------------
+
+
+def _cmd_recover(args: argparse.Namespace) -> int:
+    from datas.flight import recover_flight
+
+    out = args.output or args.flight.with_name(args.flight.stem + ".recovered.mcap")
+    r = recover_flight(args.flight, out)
+    state = "was truncated" if r.truncated else "was complete"
+    print(
+        f"{out}: {r.messages} messages on {r.topics} topics and {r.metadata} metadata records "
+        f"kept (GPST {_fmt_s(r.first_gpst_s)} to {_fmt_s(r.last_gpst_s)} s); the input {state}"
+    )
+    for p in r.problems:
+        print(f"  note: {p}")
+    return 0
+
+
+def _add_recover(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "recover",
+        help="rebuild a cut-off flight file from its complete chunks",
+        description="Copy every readable message and metadata record of a broken flight file "
+        "into a new, complete one.",
+    )
+    p.add_argument("flight", type=Path, help="the broken MCAP flight file")
+    p.add_argument(
+        "-o", "--output", type=Path, help="the rebuilt file (default: NAME.recovered.mcap)"
+    )
+    p.set_defaults(handler=_cmd_recover)
+
+
+# -- demo -------------------------------------------------------------------------------
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from datas.demo import run_demo
+
+    return run_demo(out_dir=args.out, fixture=args.fixture)
+
+
+def _add_demo(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="run the main job on the bundled fixture flight",
+        description="Run the whole chain on the bundled fixture flight and write a report.",
+    )
+    p.add_argument(
+        "--out", type=Path, default=Path("out/demo"), help="report folder (default out/demo)"
+    )
+    p.add_argument("--fixture", type=Path, default=None, help="another flight file to use")
+    p.set_defaults(handler=_cmd_demo)
+
+
+# -- main -------------------------------------------------------------------------------
+
+_COMMANDS = (_add_demo, _add_check, _add_recover)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of `datas` with all its subcommands."""
+    from datas import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="datas",
+        description="Acquisition, analysis, simulation and diagnosis of tethered-aerostat flights.",
+    )
+    parser.add_argument("--version", action="version", version=f"datas {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show a traceback on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for add in _COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run `datas` with ``argv`` (default ``sys.argv[1:]``) and return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except DatasError as e:
+        if args.debug:
+            traceback.print_exc()
+        print(f"datas: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("datas: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,109 @@
+"""`datas demo`: the main job on the bundled fixture flight, with a report at the end.
+
+The demo is a list of steps, each reading what the previous ones wrote and adding a
+section to ``report.md`` in the output folder. It grows as the parts of datas land:
+today it checks and reads the bundled flight; replay, analysis, simulation and
+diagnosis join it as they are built.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rich.console import Console
+
+from datas.errors import FlightFormatError
+from datas.flight import check_flight, read_flight
+
+__all__ = ["run_demo", "bundled_fixture", "DemoContext"]
+
+
+def bundled_fixture() -> Path:
+    """The bundled demo flight (``fixtures/flight9-demo.mcap`` beside the package)."""
+    root = Path(__file__).resolve().parent.parent
+    path = root / "fixtures" / "flight9-demo.mcap"
+    if not path.exists():
+        raise FlightFormatError(
+            f"{path}: the bundled fixture flight is missing (run "
+            "`python fixtures/make_demo_flight.py` in a clone of the repository)"
+        )
+    return path
+
+
+@dataclass
+class DemoContext:
+    """What the steps share: the flight, the output folder and the report being written."""
+
+    flight_path: Path
+    out_dir: Path
+    console: Console
+    sections: list[str] = field(default_factory=list)
+
+
+def _step_check(ctx: DemoContext) -> None:
+    report = check_flight(ctx.flight_path)
+    (ctx.out_dir / "check.json").write_text(json.dumps(report.to_json(), indent=2) + "\n")
+    lines = [
+        "## 1. The flight file",
+        "",
+        f"`datas check {ctx.flight_path.name}`: {len(report.topics)} topics, "
+        f"{sum(t.count for t in report.topics)} messages, contract "
+        f"{'ok' if report.ok else 'BROKEN'}.",
+        "",
+        "| topic | schema | count | rate (Hz) |",
+        "|---|---|---:|---:|",
+    ]
+    for t in report.topics:
+        rate = "-" if t.rate_hz is None else f"{t.rate_hz:.3g}"
+        lines.append(f"| `{t.topic}` | {t.schema} | {t.count} | {rate} |")
+    for v in report.violations:
+        lines.append(f"- violation: {v}")
+    ctx.sections.append("\n".join(lines))
+    ctx.console.print(
+        f"[bold]check[/]: {len(report.topics)} topics, "
+        f"{sum(t.count for t in report.topics)} messages, contract "
+        + ("[green]ok[/]" if report.ok else "[red]broken[/]")
+    )
+    if not report.ok:
+        raise FlightFormatError(f"{ctx.flight_path}: the demo flight breaks the contract")
+
+
+def _step_read(ctx: DemoContext) -> None:
+    flight = read_flight(ctx.flight_path)
+    info = flight.flight_info
+    events = flight.topics.get("/events")
+    lines = ["## 2. What it holds", ""]
+    if info is not None:
+        lines.append(f"Flight `{info.name}` of {info.date} ({info.source}): {info.notes}")
+        lines.append("")
+    if events is not None:
+        lines += ["| GPST | event | value |", "|---|---|---|"]
+        for t, row in events.iterrows():
+            value = "" if row["value"] != row["value"] else row["value"]  # NaN -> blank
+            lines.append(f"| {t} | {row['kind']} {row['text']} | {value} |")
+    ctx.sections.append("\n".join(lines))
+    lengths = [] if events is None else events.loc[events["kind"] == "tether_length", "value"]
+    ctx.console.print(
+        f"[bold]read[/]: {len(flight.topics)} DataFrames; segments at "
+        + ", ".join(f"{v:g} m" for v in lengths)
+    )
+
+
+STEPS = (_step_check, _step_read)
+
+
+def run_demo(out_dir: Path = Path("out/demo"), fixture: Path | None = None) -> int:
+    """Run every demo step on the bundled fixture (or ``fixture``) and write the report."""
+    console = Console(highlight=False)
+    path = fixture if fixture is not None else bundled_fixture()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ctx = DemoContext(flight_path=path, out_dir=out_dir, console=console)
+    console.print(f"datas demo on [bold]{path}[/] -> {out_dir}/")
+    for step in STEPS:
+        step(ctx)
+    report = out_dir / "report.md"
+    report.write_text(f"# datas demo: {path.name}\n\n" + "\n\n".join(ctx.sections) + "\n")
+    console.print(f"report: {report}")
+    return 0

@@ -8,7 +8,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: all venv demo test bench lint format clean
+.PHONY: all venv browser demo test bench lint format clean
 
 all: test
 
@@ -24,7 +24,17 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/datas demo --out out/demo
 
-test: $(STAMP)
+# Debian's Chromium, for the test that opens the analysis report in a real browser. Installed
+# where this is a Debian machine and we are root; otherwise that one test skips and says why.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing Debian's chromium for the report browser test"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+	      || echo "chromium could not be installed: the report browser test will skip"; \
+	  else echo "no chromium (Debian package chromium): the report browser test will skip"; fi; }
+
+test: $(STAMP) browser
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)

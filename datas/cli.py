@@ -132,6 +132,81 @@ def _add_recover(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=_cmd_recover)
 
 
+# -- analyze ----------------------------------------------------------------------------
+
+
+def _default_report_dir(flights: list[Path]) -> Path:
+    first = flights[0]
+    if len(flights) == 1:
+        return first.with_name(first.stem + "-report")
+    return first.with_name("flights-report")
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from datas.postproc import AnalysisConfig, analyze
+    from datas.postproc.report import write_multi_report, write_report
+
+    cfg = AnalysisConfig(
+        polynomial_order=args.polynomial_order,
+        temperature_c=args.temperature,
+        settle_s=args.settle,
+    )
+    out = args.out or _default_report_dir(args.flights)
+    analyses = []
+    for i, path in enumerate(args.flights, 1):
+        print(f"[{i}/{len(args.flights)}] analysing {path}", file=sys.stderr, flush=True)
+        analyses.append(analyze(path, cfg))
+    if args.json:
+        doc = (
+            analyses[0].to_json()
+            if len(analyses) == 1
+            else {"flights": [a.to_json() for a in analyses]}
+        )
+        text = json.dumps(doc, indent=2)
+        if args.json == "-":
+            print(text)
+        else:
+            Path(args.json).write_text(text + "\n")
+            print(f"wrote {args.json}")
+        if not args.out:
+            return 0
+    if len(analyses) == 1:
+        files = write_report(analyses[0], out)
+    else:
+        for a in analyses:
+            write_report(a, out / a.path.stem)
+        files = write_multi_report(analyses, out)
+    for a in analyses:
+        for s in a.segments:
+            cd = "-" if s.cd is None else f"{s.cd:.3f}"
+            cdc = "-" if s.cd_corrected is None else f"{s.cd_corrected:.3f}"
+            print(
+                f"{a.flight}: L = {s.tether_length_m:g} m, {s.duration_s:.0f} s: "
+                f"alpha {s.tether_angle_rad:.3f} rad, C_D {cd} (corrected {cdc}), "
+                f"A* {s.a_star:.2f}, sigma_y {s.sigma_y_m:.2f} m"
+            )
+        for note in a.skipped:
+            print(f"{a.flight}: note: {note}")
+    print(f"report: {files['html']}")
+    return 0
+
+
+def _add_analyze(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "analyze",
+        help="wind, tether angle, drag coefficient, A*, spectra of flight files (paper Sec. III)",
+        description="Analyse one or more flight files as in the paper's Section III and write a "
+        "report folder (report.html, report.md, analysis.json, PNG plots).",
+    )
+    p.add_argument("flights", type=Path, nargs="+", help="MCAP flight file(s)")
+    p.add_argument("--out", type=Path, help="report folder (default: NAME-report beside the input)")
+    p.add_argument("--json", metavar="FILE", help="write the JSON alone ('-' for stdout)")
+    p.add_argument("--polynomial-order", type=int, default=10, help="U10(t) smoothing order")
+    p.add_argument("--temperature", type=float, default=15.0, help="air temperature, deg C")
+    p.add_argument("--settle", type=float, default=0.0, help="seconds dropped per segment start")
+    p.set_defaults(handler=_cmd_analyze)
+
+
 # -- demo -------------------------------------------------------------------------------
 
 
@@ -156,7 +231,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 
 # -- main -------------------------------------------------------------------------------
 
-_COMMANDS = (_add_demo, _add_check, _add_recover)
+_COMMANDS = (_add_demo, _add_check, _add_analyze, _add_recover)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -91,7 +91,48 @@ def _step_read(ctx: DemoContext) -> None:
     )
 
 
-STEPS = (_step_check, _step_read)
+def _step_analyze(ctx: DemoContext) -> None:
+    from datas.postproc import analyze
+    from datas.postproc.report import write_report
+
+    a = analyze(ctx.flight_path)
+    files = write_report(a, ctx.out_dir / "analysis")
+    lines = ["## 3. Analysis (paper, Section III)", ""]
+    if a.wind is not None:
+        m = a.wind.shear_exponent
+        lines.append(
+            f"Wind: U10 {a.wind.u10_mps:.2f} m/s, sigma {a.wind.sigma_u10_mps:.2f} m/s, "
+            f"intensity {a.wind.intensity:.2f}, from {a.wind.direction_deg or float('nan'):.1f} deg"
+            + ("" if m is None else f", shear exponent m = {m:.3f}")
+            + "."
+        )
+        lines.append("")
+    lines += [
+        "| L (m) | alpha (rad) | C_D eq. 3 | C_D corrected | A* | sigma_y (m) |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for seg in a.segments:
+        cd = "-" if seg.cd is None else f"{seg.cd:.3f}"
+        cdc = "-" if seg.cd_corrected is None else f"{seg.cd_corrected:.3f}"
+        lines.append(
+            f"| {seg.tether_length_m:g} | {seg.tether_angle_rad:.3f} | {cd} | {cdc} | "
+            f"{seg.a_star:.2f} | {seg.sigma_y_m:.2f} |"
+        )
+    lines += [
+        "",
+        f"Full report: [{files['html'].relative_to(ctx.out_dir)}]"
+        f"({files['html'].relative_to(ctx.out_dir)})",
+    ]
+    ctx.sections.append("\n".join(lines))
+    ctx.console.print(
+        f"[bold]analyze[/]: mean C_D {a.cd_mean:.3f} (eq. 3), "
+        f"{a.cd_corrected_mean:.3f} corrected; report {files['html']}"
+        if a.cd_mean is not None
+        else f"[bold]analyze[/]: report {files['html']}"
+    )
+
+
+STEPS = (_step_check, _step_read, _step_analyze)
 
 
 def run_demo(out_dir: Path = Path("out/demo"), fixture: Path | None = None) -> int:

@@ -1,0 +1,476 @@
+"""The diagnosis: detect, locate, rank, fit and check candidate missing physics.
+
+The method is the statistical local approach of structural health monitoring (Doehler,
+Mevel & Zhang 2016) on simulated moments (McFadden 1989; Wood 2010), as
+diagnosis-notes.md lays out:
+
+1. **Detect and locate.** The recording's summary statistics ``r`` are compared with an
+   ensemble of baseline simulations configured from the recording: per statistic a
+   z-score against the ensemble's mean and spread, and a robust (Huber) loss over all of
+   them. The loss is judged against the null of sim against sim (each ensemble member
+   against the others), so a flight the baseline explains is consistent, and no mismatch
+   is called on one statistic alone.
+2. **Isolate.** Each candidate effect's signature is the change of the ensemble mean for
+   a secant step of its parameter, with the same seeds (common random numbers), in
+   units of the ensemble spread. Each candidate's best scale along its signature and the
+   loss it leaves rank them; signatures' cosines say which are confounded.
+3. **Quantify and check.** The best candidates are fitted by re-simulating at the
+   linear estimate and refining along the secant; every fit is checked leave one
+   segment out (real physics transfers across tether lengths, a fudge does not), and a
+   candidate that does not improve the held-out segments is not chosen. A second effect
+   is added greedily when it lowers the BIC and again improves the held-out segments.
+
+The engine knows nothing of aerostats: it asks a :class:`SummarySource` for the
+summaries of ensembles at given effect settings, so the same code runs on the real
+simulator and on toy models in the tests.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+import pandas as pd
+from scipy.optimize import minimize_scalar
+
+from datas.diagnose.effects import EFFECTS, EffectSpec
+
+__all__ = [
+    "SummarySource",
+    "EngineConfig",
+    "Ensemble",
+    "Mismatch",
+    "Candidate",
+    "Chosen",
+    "DiagnosisResult",
+    "run_diagnosis",
+    "huber",
+]
+
+Settings = dict[str, dict[str, float]]  # effect id -> {parameter: value}
+
+
+class SummarySource(Protocol):
+    """What the engine needs: ensembles of summary statistics at effect settings.
+
+    ``summaries(settings, seeds)`` returns one Series (statistic key -> value) per seed;
+    the same seed must give the same random inputs whatever the settings (common random
+    numbers). ``segment_of(key)`` gives the segment (tether length) a key belongs to.
+    """
+
+    def summaries(self, settings: Settings, seeds: Sequence[int]) -> list[pd.Series]: ...
+
+    def segment_of(self, key: str) -> float: ...
+
+
+def huber(z: np.ndarray, c: float) -> np.ndarray:
+    """Huber's loss: z^2 inside |z| <= c, linear beyond (2 c |z| - c^2)."""
+    a = np.abs(z)
+    return np.where(a <= c, z * z, 2 * c * a - c * c)
+
+
+@dataclass(frozen=True)
+class EngineConfig:
+    """The diagnosis's statistical choices.
+
+    ``seeds`` is the ensemble size for detection and fits, ``signature_seeds`` for the
+    signatures (common random numbers make a few enough); ``huber_c`` bounds each
+    statistic's weight; a mismatch needs the loss beyond ``null_factor`` times the
+    largest sim-against-sim loss and at least ``min_flagged`` statistics beyond
+    ``z_flag``.
+    """
+
+    seeds: int = 12
+    signature_seeds: int = 6
+    huber_c: float = 3.0
+    z_flag: float = 4.0
+    min_flagged: int = 2
+    null_factor: float = 1.3
+    max_candidates_fitted: int = 3
+    max_effects: int = 2
+    refine_iterations: int = 2
+    heldout_min_gain: float = 0.05
+    seed0: int = 1000
+    effects: tuple[str, ...] = tuple(EFFECTS)
+
+
+@dataclass
+class Ensemble:
+    """Summaries of an ensemble: ``values`` (members x statistics) over ``keys``."""
+
+    settings: Settings
+    keys: list[str]
+    values: np.ndarray
+
+    @classmethod
+    def from_series(cls, settings: Settings, series: list[pd.Series], keys: list[str]) -> Ensemble:
+        v = np.array([[s.get(k, np.nan) for k in keys] for s in series], dtype=float)
+        return cls(settings, keys, v)
+
+    @property
+    def mean(self) -> np.ndarray:
+        return np.nanmean(self.values, axis=0)
+
+    @property
+    def sd(self) -> np.ndarray:
+        return np.nanstd(self.values, axis=0, ddof=1)
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    segment_m: float
+    channel: str
+    statistic: str
+    band_hz: tuple[float, float] | None
+    recorded: float
+    simulated: float
+    z: float
+    key: str
+
+
+@dataclass(frozen=True)
+class Candidate:
+    effect: str
+    score: float  # fraction of the robust loss its signature explains
+    params: dict[str, float]  # linear estimate
+    a: float
+
+
+@dataclass(frozen=True)
+class Chosen:
+    effect: str
+    params: dict[str, float]
+    uncertainty: dict[str, float]
+    a: float
+
+
+@dataclass
+class DiagnosisResult:
+    verdict: str
+    loss: float
+    null_losses: list[float]
+    threshold: float
+    z: dict[str, float]
+    mismatches: list[Mismatch]
+    candidates: list[Candidate]
+    chosen: list[Chosen]
+    confounded: list[tuple[str, str, float]]
+    fit: dict[str, object]
+    z_after: dict[str, float] = field(default_factory=dict)
+    heldout: dict[str, dict[float, tuple[float, float]]] = field(default_factory=dict)
+    simulations: int = 0
+
+
+class _Stats:
+    """z-scores and losses against one ensemble."""
+
+    def __init__(self, base: Ensemble, r: np.ndarray, c: float) -> None:
+        self.mu = base.mean
+        n = base.values.shape[0]
+        floor = 1e-3 * np.abs(self.mu) + 1e-9
+        self.sigma = np.sqrt(base.sd**2 * (1 + 1.0 / n) + floor**2)
+        self.r = r
+        self.c = c
+
+    def z(self, mean: np.ndarray | None = None) -> np.ndarray:
+        mu = self.mu if mean is None else mean
+        return (self.r - mu) / self.sigma
+
+    def loss(self, mean: np.ndarray | None = None, mask: np.ndarray | None = None) -> float:
+        z = self.z(mean)
+        h = huber(z, self.c)
+        if mask is not None:
+            h = h[mask]
+        return float(np.nansum(h))
+
+
+def _null_losses(base: Ensemble, c: float) -> list[float]:
+    """Each member against the others: the loss a flight the baseline explains gets."""
+    out = []
+    n = base.values.shape[0]
+    for j in range(n):
+        rest = Ensemble(base.settings, base.keys, np.delete(base.values, j, axis=0))
+        out.append(_Stats(rest, base.values[j], c).loss())
+    return out
+
+
+def _parse_key(key: str) -> tuple[float, str, str, tuple[float, float] | None]:
+    seg, channel, stat = key.split("/", 2)
+    band = None
+    if "[" in stat:
+        stat, b = stat[:-1].split("[")
+        lo, hi = b.split(",")
+        band = (float(lo), float(hi))
+    return float(seg.removesuffix("m")), channel, stat, band
+
+
+def _fit_scale(
+    z0: np.ndarray,
+    s: np.ndarray,
+    c: float,
+    bounds: tuple[float, float],
+    mask: np.ndarray | None = None,
+) -> tuple[float, float]:
+    """a minimising sum huber(z0 - a s) within bounds (a in step units); returns (a, loss)."""
+    m = np.isfinite(z0) & np.isfinite(s)
+    if mask is not None:
+        m &= mask
+    if not m.any() or not np.any(s[m]):
+        return 0.0, float(np.nansum(huber(z0[m], c)))
+
+    def f(a: float) -> float:
+        return float(np.sum(huber(z0[m] - a * s[m], c)))
+
+    res = minimize_scalar(f, bounds=bounds, method="bounded", options={"xatol": 1e-4})
+    a = float(res.x)
+    return a, f(a)
+
+
+def run_diagnosis(
+    recorded: pd.Series,
+    source: SummarySource,
+    cfg: EngineConfig | None = None,
+    progress: Callable[[str, float], None] | None = None,
+    baselines: Mapping[str, float] | None = None,
+) -> DiagnosisResult:
+    """Diagnose ``recorded`` summaries against the baseline ``source``.
+
+    ``baselines`` overrides an effect's baseline value where the flight sets it (the
+    configured shear exponent is the baseline of ``wind_shear``).
+    """
+    cfg = cfg or EngineConfig()
+    say = progress or (lambda msg, frac: None)
+    seeds = [cfg.seed0 + i for i in range(cfg.seeds)]
+    sig_seeds = seeds[: cfg.signature_seeds]
+    sims = 0
+
+    def ensemble(settings: Settings, which: Sequence[int]) -> list[pd.Series]:
+        nonlocal sims
+        sims += len(which)
+        return source.summaries(settings, which)
+
+    say("baseline ensemble", 0.0)
+    base_series = ensemble({}, seeds)
+    keys = [k for k in recorded.index if np.isfinite(recorded[k])]
+    base = Ensemble.from_series({}, base_series, keys)
+    present = np.mean(np.isfinite(base.values), axis=0) >= 0.75
+    keys = [k for k, ok in zip(keys, present, strict=True) if ok]
+    base = Ensemble.from_series({}, base_series, keys)
+    r = np.array([recorded[k] for k in keys], dtype=float)
+    st = _Stats(base, r, cfg.huber_c)
+    z0 = st.z()
+    loss0 = st.loss()
+    null = _null_losses(base, cfg.huber_c)
+    threshold = cfg.null_factor * max(null)
+    flagged = np.abs(z0) > cfg.z_flag
+    segments = np.array([source.segment_of(k) for k in keys])
+    mismatches = []
+    for i in np.argsort(-np.abs(z0)):
+        if not flagged[i]:
+            break
+        seg, ch, stat, band = _parse_key(keys[i])
+        mismatches.append(
+            Mismatch(seg, ch, stat, band, float(r[i]), float(st.mu[i]), float(z0[i]), keys[i])
+        )
+    is_mismatch = loss0 > threshold and int(flagged.sum()) >= cfg.min_flagged
+    result = DiagnosisResult(
+        verdict="mismatch" if is_mismatch else "consistent",
+        loss=loss0,
+        null_losses=null,
+        threshold=threshold,
+        z=dict(zip(keys, z0.tolist(), strict=True)),
+        mismatches=mismatches,
+        candidates=[],
+        chosen=[],
+        confounded=[],
+        fit={
+            "before": loss0,
+            "after": loss0,
+            "heldout_segment_m": None,
+            "heldout_before": None,
+            "heldout_after": None,
+        },
+    )
+    if not is_mismatch:
+        result.simulations = sims
+        say("consistent", 1.0)
+        return result
+
+    # -- 2. signatures with common random numbers ------------------------------------
+    base_sig = Ensemble.from_series({}, base_series[: len(sig_seeds)], keys)
+    specs = [EFFECTS[e] for e in cfg.effects]
+
+    def spec_base(spec: EffectSpec) -> float:
+        return (baselines or {}).get(spec.id, spec.baseline)
+
+    signatures: dict[str, np.ndarray] = {}
+    for i, spec in enumerate(specs):
+        say(f"signature of {spec.id}", 0.1 + 0.4 * i / len(specs))
+        settings = {spec.id: spec.params(spec.step, spec_base(spec))}
+        pert = Ensemble.from_series(settings, ensemble(settings, sig_seeds), keys)
+        diff = np.nanmean(pert.values - base_sig.values, axis=0)
+        signatures[spec.id] = diff / st.sigma  # z per step
+    cands = []
+    for spec in specs:
+        lo, hi = (b / spec.step for b in spec.a_bounds)
+        a, loss = _fit_scale(z0, signatures[spec.id], cfg.huber_c, (min(lo, hi), max(lo, hi)))
+        cands.append(
+            Candidate(
+                spec.id, (loss0 - loss) / loss0, spec.params(a * spec.step, spec_base(spec)), a
+            )
+        )
+    cands.sort(key=lambda c: -c.score)
+    result.candidates = cands
+    ids = [c.effect for c in cands]
+    for i, a_id in enumerate(ids[:4]):
+        for b_id in ids[i + 1 : 5]:
+            sa, sb = signatures[a_id], signatures[b_id]
+            m = np.isfinite(sa) & np.isfinite(sb)
+            cos = float(
+                np.dot(sa[m], sb[m]) / (np.linalg.norm(sa[m]) * np.linalg.norm(sb[m]) + 1e-30)
+            )
+            if abs(cos) > 0.7:
+                result.confounded.append((a_id, b_id, cos))
+
+    # -- 3. fit, refine, check held out -------------------------------------------------
+    seg_values = sorted(set(segments.tolist()))
+    chosen: list[tuple[EffectSpec, float, np.ndarray]] = []  # spec, a (coordinate), mean
+    current_mean = st.mu.copy()
+    current_loss = loss0
+    n_stats = len(keys)
+
+    def fitted_settings(extra: list[tuple[EffectSpec, float]]) -> Settings:
+        return {sp.id: sp.params(a, spec_base(sp)) for sp, a in extra}
+
+    for round_ in range(cfg.max_effects):
+        best = None
+        # rank what is left against the residual of the model so far
+        zc_round = st.z(current_mean)
+        ranked = []
+        for spec in specs:
+            if any(sp.id == spec.id for sp, _, _ in chosen):
+                continue
+            lo, hi = (b / spec.step for b in spec.a_bounds)
+            _, loss_e = _fit_scale(
+                zc_round, signatures[spec.id], cfg.huber_c, (min(lo, hi), max(lo, hi))
+            )
+            ranked.append((loss_e, spec))
+        ranked.sort(key=lambda t: t[0])
+        for _, spec in ranked[: cfg.max_candidates_fitted]:
+            say(f"fitting {spec.id}", 0.5 + 0.4 * (round_ + 0.5) / cfg.max_effects)
+            fit = _refine(
+                spec,
+                spec_base(spec),
+                chosen,
+                current_mean,
+                st,
+                signatures[spec.id],
+                cfg,
+                ensemble,
+                seeds,
+                keys,
+                fitted_settings,
+            )
+            if fit is None:
+                continue
+            a, mean_a = fit
+            loss_a = st.loss(mean_a)
+            # leave one segment out: fit a on the others along the secant, predict held out
+            held = {}
+            s_secant = (mean_a - current_mean) / st.sigma / (a if a else 1.0)
+            for h in seg_values:
+                train = segments != h
+                test = ~train
+                zc = st.z(current_mean)
+                lo, hi = spec.a_bounds
+                a_h, _ = _fit_scale(zc, s_secant, cfg.huber_c, (min(lo, hi), max(lo, hi)), train)
+                before = float(np.nansum(huber(zc[test], cfg.huber_c)))
+                after = float(np.nansum(huber(zc[test] - a_h * s_secant[test], cfg.huber_c)))
+                held[h] = (before, after)
+            gains = [(b - a_) / b if b > 0 else 0.0 for b, a_ in held.values()]
+            improves = sum(g > cfg.heldout_min_gain for g in gains) >= max(
+                1, len(gains) - 1
+            ) and sum(b for b, _ in held.values()) > sum(a_ for _, a_ in held.values())
+            # BIC, with the choice among the candidates counted (a Bonferroni-like term)
+            k = len(chosen) + 1
+            penalty = math.log(n_stats) + 2 * math.log(len(specs))
+            bic_new = loss_a + k * penalty
+            bic_old = current_loss + (k - 1) * penalty
+            result.heldout[spec.id] = held
+            if improves and bic_new < bic_old and (best is None or loss_a < best[2]):
+                best = (spec, a, loss_a, mean_a, held)
+        if best is None:
+            break
+        spec, a, loss_a, mean_a, held = best
+        chosen.append((spec, a, mean_a))
+        current_mean, current_loss = mean_a, loss_a
+        if round_ == 0:
+            h = max(held)  # the longest tether: the farthest from the others' physics
+            result.fit.update(
+                {"heldout_segment_m": h, "heldout_before": held[h][0], "heldout_after": held[h][1]}
+            )
+    result.fit["after"] = current_loss
+    for spec, a, _mean in chosen:
+        s = signatures[spec.id]
+        m = np.isfinite(s)
+        resid = current_loss / max(n_stats - len(chosen), 1)
+        sa = math.sqrt(max(resid, 1.0)) / (np.linalg.norm(s[m]) + 1e-30) * spec.step
+        hi_v = spec.value(a + sa, spec_base(spec))
+        lo_v = spec.value(max(a - sa, spec.a_bounds[0]), spec_base(spec))
+        result.chosen.append(
+            Chosen(
+                spec.id, spec.params(a, spec_base(spec)), {spec.primary: abs(hi_v - lo_v) / 2}, a
+            )
+        )
+    result.z_after = dict(zip(keys, st.z(current_mean).tolist(), strict=True))
+    result.simulations = sims
+    say("done", 1.0)
+    return result
+
+
+def _refine(
+    spec: EffectSpec,
+    base_value: float,
+    chosen: list[tuple[EffectSpec, float, np.ndarray]],
+    current_mean: np.ndarray,
+    st: _Stats,
+    signature: np.ndarray,
+    cfg: EngineConfig,
+    ensemble: Callable[[Settings, Sequence[int]], list[pd.Series]],
+    seeds: list[int],
+    keys: list[str],
+    fitted_settings: Callable[[list[tuple[EffectSpec, float]]], Settings],
+) -> tuple[float, np.ndarray] | None:
+    """Fit the coordinate a of ``spec`` by re-simulating at estimates along the secant."""
+    lo, hi = spec.a_bounds
+    zc = st.z(current_mean)
+    a_step, _ = _fit_scale(
+        zc,
+        signature,
+        cfg.huber_c,
+        (lo / spec.step, hi / spec.step) if spec.step > 0 else (hi / spec.step, lo / spec.step),
+    )
+    a = float(np.clip(a_step * spec.step, lo, hi))
+    if abs(a) < 1e-12:
+        return None
+    prev = [(sp, a_) for sp, a_, _ in chosen]
+    mean_a = current_mean
+    for _ in range(cfg.refine_iterations):
+        settings = fitted_settings([*prev, (spec, a)])
+        ens = Ensemble.from_series(settings, ensemble(settings, seeds), keys)
+        # secant from the current model to the one simulated at a, then the best a along it
+        s = (ens.mean - current_mean) / st.sigma / a
+        a_new, _ = _fit_scale(zc, s, cfg.huber_c, (min(lo, hi), max(lo, hi)))
+        a_new = float(np.clip(a_new, lo, hi))
+        # the summaries at a_new, linearly along that secant
+        mean_a = current_mean + (ens.mean - current_mean) * (a_new / a)
+        converged = abs(a_new - a) <= 0.1 * abs(a)
+        a = a_new
+        if converged or abs(a) < 1e-12:
+            break
+    if abs(a) < 1e-12:
+        return None
+    return a, mean_a

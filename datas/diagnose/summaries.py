@@ -1,0 +1,285 @@
+"""Phase-free summary statistics of a flight, per segment and channel (diagnosis-notes.md).
+
+Recordings are stochastic (turbulence only partly measured), so recording and simulation
+are compared through statistics that ignore phase: log band powers of x, y, z (CG in the
+segment's wind frame) and tension, means, coherences and lags between tension and the
+geometry, kurtosis, and the direction vane's spread. Every statistic is transformed to be
+roughly Gaussian across realisations (log powers, Fisher-z coherences), so that an
+ensemble's mean and spread describe it.
+
+The same function reads recorded and simulated flights: it uses the flight file only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+from scipy import signal, stats
+
+from datas.flight import Flight, gpst_seconds
+from datas.postproc.positions import aerostat_track, wind_frame
+from datas.postproc.segments import Segment, flight_segments
+from datas.postproc.wind import circular_mean_deg, wind_series, wind_stats
+
+__all__ = [
+    "SummaryConfig",
+    "POSITION_BANDS_HZ",
+    "TENSION_BANDS_HZ",
+    "COHERENCE_BANDS_HZ",
+    "segment_summaries",
+    "flight_summaries",
+    "summary_key",
+]
+
+#: Bands for log band powers of positions (10 Hz) and tension (5 Hz), Hz.
+POSITION_BANDS_HZ: tuple[tuple[float, float], ...] = (
+    (0.004, 0.02),
+    (0.02, 0.05),
+    (0.05, 0.1),
+    (0.1, 0.2),
+    (0.2, 0.5),
+    (0.5, 1.0),
+    (1.0, 2.0),
+    (2.0, 4.5),
+)
+TENSION_BANDS_HZ: tuple[tuple[float, float], ...] = (
+    (0.004, 0.02),
+    (0.02, 0.05),
+    (0.05, 0.1),
+    (0.1, 0.2),
+    (0.2, 0.5),
+    (0.5, 1.0),
+    (1.0, 2.4),
+)
+COHERENCE_BANDS_HZ: tuple[tuple[float, float], ...] = ((0.02, 0.1), (0.1, 0.3), (0.3, 1.0))
+
+
+@dataclass(frozen=True)
+class SummaryConfig:
+    """Choices of the summaries: Welch window, lag search, segment trimming."""
+
+    window_s: float = 100.0
+    max_lag_s: float = 2.0
+    settle_s: float = 0.0
+
+
+def summary_key(
+    segment_m: float, channel: str, statistic: str, band: tuple[float, float] | None
+) -> str:
+    b = "" if band is None else f"[{band[0]:g},{band[1]:g}]"
+    return f"{segment_m:g}m/{channel}/{statistic}{b}"
+
+
+def _uniform(t: NDArray[np.float64], x: NDArray[np.float64], fs: float) -> NDArray[np.float64]:
+    grid = np.arange(t[0], t[-1], 1.0 / fs)
+    return np.interp(grid, t, x)
+
+
+def _nperseg(n: int, fs: float, window_s: float, min_windows: int = 4) -> int:
+    """Welch window: about ``window_s``, short enough for ``min_windows`` half-overlapping ones."""
+    return int(min(round(window_s * fs), 2 * n // (min_windows + 1)))
+
+
+def _band_powers(
+    x: NDArray[np.float64], fs: float, bands: tuple[tuple[float, float], ...], window_s: float
+) -> list[float | None]:
+    nperseg = _nperseg(len(x), fs, window_s, min_windows=2)
+    if nperseg < 64:
+        return [None] * len(bands)
+    f, p = signal.welch(x, fs=fs, nperseg=nperseg, detrend="linear")
+    df = f[1] - f[0]
+    out: list[float | None] = []
+    for lo, hi in bands:
+        m = (f >= lo) & (f < hi)
+        if hi > fs / 2 or not m.any():
+            out.append(None)
+        else:
+            out.append(float(np.log10(np.sum(p[m]) * df + 1e-30)))
+    return out
+
+
+def _lag_first_differences(
+    a: NDArray[np.float64], b: NDArray[np.float64], fs: float, max_lag_s: float
+) -> float | None:
+    """Lag (s) of ``a`` behind ``b`` from the cross-correlation peak of first differences."""
+    da, db = np.diff(a), np.diff(b)
+    if len(da) < 32:
+        return None
+    da = (da - da.mean()) / (da.std() + 1e-30)
+    db = (db - db.mean()) / (db.std() + 1e-30)
+    k = int(round(max_lag_s * fs))
+    c = signal.correlate(da, db, mode="full", method="fft") / len(da)
+    mid = len(db) - 1
+    w = c[mid - k : mid + k + 1]
+    i = int(np.argmax(np.abs(w)))
+    shift = 0.0
+    if 0 < i < len(w) - 1:
+        y0, y1, y2 = np.abs(w[i - 1 : i + 2])
+        denom = y0 - 2 * y1 + y2
+        if denom < 0:
+            shift = 0.5 * (y0 - y2) / denom
+    return float((i - k + shift) / fs)
+
+
+def _phase_slope_delay(
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+    fs: float,
+    window_s: float,
+    band: tuple[float, float] = (0.05, 1.0),
+) -> float | None:
+    """Delay (s) of ``a`` behind ``b`` from the cross-spectral phase slope, coherence-weighted."""
+    nperseg = _nperseg(len(a), fs, window_s)
+    if nperseg < 64:
+        return None
+    f, pab = signal.csd(a, b, fs=fs, nperseg=nperseg, detrend="linear")
+    _, coh = signal.coherence(a, b, fs=fs, nperseg=nperseg, detrend="linear")
+    m = (f >= band[0]) & (f <= min(band[1], 0.45 * fs)) & (coh > 0.2)
+    if m.sum() < 3:
+        return None
+    # a(t) = b(t - tau): scipy's P_ab = conj(A) B = |B|^2 exp(i omega tau)
+    phase = np.unwrap(np.angle(pab[m]))
+    w = coh[m] / (1 - coh[m] + 1e-6)
+    omega = 2 * np.pi * f[m]
+    # weighted least squares through a free intercept: phase = phi0 + omega tau
+    W = np.sum(w)
+    om, ph = np.sum(w * omega) / W, np.sum(w * phase) / W
+    den = np.sum(w * (omega - om) ** 2)
+    if den <= 0:
+        return None
+    return float(np.sum(w * (omega - om) * (phase - ph)) / den)
+
+
+def _coherences(
+    a: NDArray[np.float64], b: NDArray[np.float64], fs: float, window_s: float
+) -> list[float | None]:
+    nperseg = _nperseg(len(a), fs, window_s)
+    if nperseg < 64:
+        return [None] * len(COHERENCE_BANDS_HZ)
+    f, coh = signal.coherence(a, b, fs=fs, nperseg=nperseg, detrend="linear")
+    out: list[float | None] = []
+    for lo, hi in COHERENCE_BANDS_HZ:
+        m = (f >= lo) & (f < hi)
+        if not m.any() or hi > fs / 2:
+            out.append(None)
+        else:
+            c = float(np.clip(np.mean(coh[m]), 1e-6, 1 - 1e-6))
+            out.append(float(np.arctanh(np.sqrt(c))))  # Fisher z of the coherence magnitude
+    return out
+
+
+def segment_summaries(
+    flight: Flight,
+    seg: Segment,
+    direction_deg: float,
+    cfg: SummaryConfig,
+) -> list[dict]:
+    """The summary statistics of one segment, as rows (segment, channel, statistic, band)."""
+    rows: list[dict] = []
+
+    def add(
+        channel: str, statistic: str, value: float | None, band: tuple[float, float] | None = None
+    ) -> None:
+        if value is None or not np.isfinite(value):
+            return
+        rows.append(
+            {
+                "segment_m": seg.length_m,
+                "channel": channel,
+                "statistic": statistic,
+                "band_lo": None if band is None else band[0],
+                "band_hi": None if band is None else band[1],
+                "value": float(value),
+                "key": summary_key(seg.length_m, channel, statistic, band),
+            }
+        )
+
+    t0 = seg.start_s + cfg.settle_s
+    track = aerostat_track(flight).between(t0, seg.end_s)
+    if len(track) < 100:
+        return rows
+    x, y, z = wind_frame(track, direction_deg)
+    fs = round(1.0 / float(np.median(np.diff(track.t_s))), 6)
+    xu, yu, zu = (_uniform(track.t_s, c, fs) for c in (x, y, z))
+    horizontal = np.hypot(track.east_m, track.north_m)
+    add("geometry", "mean_angle_rad", float(np.mean(np.arctan2(horizontal, track.up_m))))
+    for name, c, cu in (("x", x, xu), ("y", y, yu), ("z", z, zu)):
+        add(name, "mean_m", float(np.mean(c)))
+        add(name, "log_sigma", float(np.log10(np.std(c, ddof=1) + 1e-12)))
+        for band, v in zip(
+            POSITION_BANDS_HZ, _band_powers(cu, fs, POSITION_BANDS_HZ, cfg.window_s), strict=True
+        ):
+            add(name, "log_power", v, band)
+    add("z", "kurtosis", float(stats.kurtosis(zu)))
+    add("y", "kurtosis", float(stats.kurtosis(yu)))
+    if "/loadcell/tension" in flight:
+        df = flight["/loadcell/tension"]
+        tt = gpst_seconds(df)
+        T = df["tension_n"].to_numpy(float)
+        m = (tt >= t0) & (tt < seg.end_s) & np.isfinite(T)
+        tt, T = tt[m], T[m]
+        if len(T) >= 100:
+            fs_t = round(1.0 / float(np.median(np.diff(tt))), 6)
+            grid = np.arange(tt[0], tt[-1], 1.0 / fs_t)
+            Tu = np.interp(grid, tt, T)
+            zt = np.interp(grid, track.t_s, z)
+            xt = np.interp(grid, track.t_s, x)
+            add("tension", "mean_n", float(np.mean(T)))
+            add("tension", "log_sigma", float(np.log10(np.std(T, ddof=1) + 1e-12)))
+            add("tension", "kurtosis", float(stats.kurtosis(Tu)))
+            for band, v in zip(
+                TENSION_BANDS_HZ,
+                _band_powers(Tu, fs_t, TENSION_BANDS_HZ, cfg.window_s),
+                strict=True,
+            ):
+                add("tension", "log_power", v, band)
+            for other, c in (("z", zt), ("x", xt)):
+                for band, v in zip(
+                    COHERENCE_BANDS_HZ, _coherences(Tu, c, fs_t, cfg.window_s), strict=True
+                ):
+                    add(f"tension~{other}", "coherence_z", v, band)
+                add(
+                    f"tension~{other}",
+                    "lag_diff_s",
+                    _lag_first_differences(Tu, c, fs_t, cfg.max_lag_s),
+                )
+                add(
+                    f"tension~{other}",
+                    "phase_delay_s",
+                    _phase_slope_delay(Tu, c, fs_t, cfg.window_s),
+                )
+    # the vanes: spread and slow wander of the direction (meander)
+    for s in wind_series(flight):
+        d = s.direction_between(t0, seg.end_s)
+        if len(d) >= 20:
+            dev = (d - circular_mean_deg(d) + 180.0) % 360.0 - 180.0
+            add(f"vane_{s.height_m:g}m", "log_sigma", float(np.log10(np.std(dev, ddof=1) + 1e-6)))
+    return rows
+
+
+def flight_summaries(flight: Flight, cfg: SummaryConfig | None = None) -> pd.DataFrame:
+    """Summary statistics of every segment of ``flight`` (one row per statistic)."""
+    cfg = cfg or SummaryConfig()
+    track = aerostat_track(flight)
+    segs = flight_segments(flight, track)
+    series = wind_series(flight)
+    fw = wind_stats(series) if series else None
+    rows: list[dict] = []
+    for seg in segs:
+        sw = wind_stats(series, seg.start_s, seg.end_s) if series else None
+        if sw is not None and sw.direction_deg is not None:
+            direction = sw.direction_deg
+        elif fw is not None and fw.direction_deg is not None:
+            direction = fw.direction_deg
+        else:
+            tr = track.between(seg.start_s, seg.end_s)
+            direction = float(
+                np.degrees(np.arctan2(-np.mean(tr.east_m), -np.mean(tr.north_m))) % 360
+            )
+        rows.extend(segment_summaries(flight, seg, direction, cfg))
+    return pd.DataFrame(
+        rows, columns=["segment_m", "channel", "statistic", "band_lo", "band_hi", "value", "key"]
+    )

@@ -1,0 +1,108 @@
+"""The diagnosis engine on a toy model whose answer is known.
+
+The toy's summaries are Gaussian: a baseline mean, plus for each effect a fixed direction
+(the same physics at every segment, scaled by the segment) times a response that is
+linear in the effect's coordinate, plus noise fixed by the seed (common random numbers).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from datas.diagnose.effects import EFFECTS
+from datas.diagnose.engine import EngineConfig, run_diagnosis
+
+SEGMENTS = (15.0, 30.0, 45.0)
+N_STATS = 12
+
+
+class Toy:
+    def __init__(self, seed: int = 0, effects: tuple[str, ...] = tuple(EFFECTS)) -> None:
+        rng = np.random.default_rng(seed)
+        self.keys = [f"{s:g}m/ch{i % 4}/stat{i}" for s in SEGMENTS for i in range(N_STATS)]
+        self.base = rng.normal(0, 5, len(self.keys))
+        self.scale = np.repeat([1.0, 1.5, 2.0], N_STATS)
+        # distinct physics: orthonormal directions (scaled to unit variance per statistic)
+        q, _ = np.linalg.qr(rng.normal(0, 1, (N_STATS, len(effects))))
+        self.directions = {e: q[:, i] * np.sqrt(N_STATS) for i, e in enumerate(effects)}
+        self.calls = 0
+
+    def mean(self, settings) -> np.ndarray:
+        m = self.base.copy()
+        for eid, params in settings.items():
+            spec = EFFECTS[eid]
+            a = spec.coordinate_of(params[spec.primary])
+            # 3 sigma of response per step: a clear effect
+            m += 3.0 * (a / spec.step) * np.tile(self.directions[eid], 3) * self.scale
+        return m
+
+    def summaries(self, settings, seeds):
+        self.calls += len(seeds)
+        out = []
+        for seed in seeds:
+            noise = np.random.default_rng(seed).normal(0, 1, len(self.keys))
+            out.append(pd.Series(self.mean(settings) + noise, index=self.keys))
+        return out
+
+    def segment_of(self, key: str) -> float:
+        return float(key.split("/")[0][:-1])
+
+
+CFG = EngineConfig(seeds=12, signature_seeds=6)
+
+
+def _recording(toy: Toy, settings, seed: int = 99, fudge: bool = False) -> pd.Series:
+    r = toy.summaries(settings, [seed])[0]
+    if fudge:  # a mismatch in one segment only: no physics transfers it
+        r.iloc[:N_STATS] += np.random.default_rng(5).normal(0, 6, N_STATS)
+    return r
+
+
+def test_a_baseline_recording_is_consistent():
+    toy = Toy()
+    res = run_diagnosis(_recording(toy, {}), toy, CFG)
+    assert res.verdict == "consistent"
+    assert res.chosen == [] and res.loss <= res.threshold
+
+
+@pytest.mark.parametrize(
+    "effect_id, a_steps",
+    [
+        ("vertical_gusts", 1.5),
+        ("drag_coefficient", -0.8),
+        ("tension_time_offset", 2.0),
+        ("lateral_forcing", 1.2),
+    ],
+)
+def test_a_hidden_effect_is_named_and_fitted(effect_id, a_steps):
+    toy = Toy()
+    spec = EFFECTS[effect_id]
+    truth = spec.params(a_steps * spec.step)
+    res = run_diagnosis(_recording(toy, {effect_id: truth}), toy, CFG)
+    assert res.verdict == "mismatch"
+    assert res.candidates[0].effect == effect_id
+    assert [c.effect for c in res.chosen] == [effect_id]
+    fitted = res.chosen[0].params[spec.primary]
+    base = spec.baseline
+    assert abs(fitted - truth[spec.primary]) <= 0.25 * abs(truth[spec.primary] - base)
+    assert res.fit["after"] < 0.5 * res.fit["before"]
+    assert res.fit["heldout_after"] < res.fit["heldout_before"]
+    assert res.mismatches and all(abs(m.z) > CFG.z_flag for m in res.mismatches)
+
+
+def test_two_effects_at_once_are_both_found():
+    toy = Toy()
+    g, d = EFFECTS["vertical_gusts"], EFFECTS["added_mass"]
+    settings = {g.id: g.params(2.0 * g.step), d.id: d.params(1.5 * d.step)}
+    res = run_diagnosis(_recording(toy, settings), toy, CFG)
+    assert sorted(c.effect for c in res.chosen) == ["added_mass", "vertical_gusts"]
+
+
+def test_a_fudge_in_one_segment_is_not_chosen():
+    toy = Toy()
+    res = run_diagnosis(_recording(toy, {}, fudge=True), toy, CFG)
+    assert res.verdict == "mismatch"
+    assert res.chosen == []
+    assert {m.segment_m for m in res.mismatches} == {15.0}

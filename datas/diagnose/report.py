@@ -1,0 +1,269 @@
+"""The diagnosis report: the JSON of the stable interface, the words, and the plots.
+
+``diagnosis.json`` has the keys the diagnosis issue fixes: ``verdict``, ``mismatches``,
+``candidates``, ``chosen``, ``fit``, ``explanation``. ``report.md`` / ``report.html`` say in
+words what differs, what the model leaves out and why, the fitted values with their
+uncertainty and how much better the fit is, with the mismatch map before and after and
+the spectra of recording, baseline and fitted model.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from datas.diagnose.effects import EFFECTS  # noqa: E402
+from datas.diagnose.engine import DiagnosisResult, _parse_key  # noqa: E402
+
+__all__ = ["result_json", "explanation", "write_diagnosis_report", "plot_mismatch_map"]
+
+_STAT_WORDS = {
+    "log_power": "power",
+    "log_sigma": "standard deviation",
+    "mean_m": "mean",
+    "mean_n": "mean",
+    "mean_angle_rad": "mean tether angle",
+    "coherence_z": "coherence",
+    "lag_diff_s": "lag",
+    "phase_delay_s": "cross-spectral delay",
+    "kurtosis": "kurtosis",
+}
+
+
+def _describe(m: Mapping[str, Any]) -> str:
+    ch = m["channel"].replace("~", " against ")
+    stat = _STAT_WORDS.get(m["statistic"], m["statistic"])
+    band = m.get("band_hz")
+    where = f" in {band[0]:g}-{band[1]:g} Hz" if band else ""
+    return f"{ch} {stat}{where} at {m['segment_m']:g} m"
+
+
+def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The stable JSON of a diagnosis."""
+    doc: dict[str, Any] = {
+        "verdict": res.verdict,
+        "mismatches": [
+            {
+                "segment_m": m.segment_m,
+                "channel": m.channel,
+                "statistic": m.statistic,
+                "band_hz": list(m.band_hz) if m.band_hz else None,
+                "recorded": m.recorded,
+                "simulated": m.simulated,
+                "z": m.z,
+            }
+            for m in res.mismatches
+        ],
+        "candidates": [
+            {"effect": c.effect, "score": c.score, "params": c.params} for c in res.candidates
+        ],
+        "chosen": [
+            {"effect": c.effect, "params": c.params, "uncertainty": c.uncertainty}
+            for c in res.chosen
+        ],
+        "fit": dict(res.fit),
+        "explanation": explanation(res),
+        "detection": {
+            "loss": res.loss,
+            "threshold": res.threshold,
+            "null_losses": res.null_losses,
+            "statistics": len(res.z),
+        },
+        "confounded": [{"effects": [a, b], "signature_cosine": c} for a, b, c in res.confounded],
+        "simulations": res.simulations,
+    }
+    if context:
+        doc["context"] = dict(context)
+    return doc
+
+
+def _fmt_params(params: Mapping[str, float], unc: Mapping[str, float] | None = None) -> str:
+    parts = []
+    for k, v in params.items():
+        u = (unc or {}).get(k)
+        parts.append(f"{k} = {v:.3g}" + (f" ± {u:.2g}" if u is not None else ""))
+    return ", ".join(parts)
+
+
+def explanation(res: DiagnosisResult) -> str:
+    """The diagnosis in a scientist's words."""
+    n = len(res.z)
+    null_max = max(res.null_losses) if res.null_losses else float("nan")
+    if res.verdict == "consistent":
+        return (
+            f"The recording is consistent with the baseline model: over {n} phase-free "
+            f"statistics its mismatch (robust loss {res.loss:.0f}) is within what simulated "
+            f"flights show against each other (up to {null_max:.0f}; threshold "
+            f"{res.threshold:.0f}). No missing physics is supported by the data."
+        )
+    top = res.mismatches[:4]
+    what = "; ".join(
+        f"{_describe(vars(m) if not isinstance(m, Mapping) else m)} (z = {m.z:+.1f})" for m in top
+    )
+    text = [
+        f"The recording differs from the baseline model: robust loss {res.loss:.0f} over {n} "
+        f"statistics, against at most {null_max:.0f} between simulated flights "
+        f"(threshold {res.threshold:.0f}); {len(res.mismatches)} statistics lie beyond "
+        f"|z| = 4. The largest: {what}."
+    ]
+    if not res.chosen:
+        best = res.candidates[0] if res.candidates else None
+        text.append(
+            "None of the candidate effects explains the mismatch in a way that carries over "
+            "to a segment it was not fitted on"
+            + (
+                f" (the closest, {best.effect}, explains {100 * best.score:.0f} % of it)"
+                if best
+                else ""
+            )
+            + ": the model lacks something outside the candidate list, or the recording is "
+            "faulty in those segments."
+        )
+        return " ".join(text)
+    for c in res.chosen:
+        spec = EFFECTS[c.effect]
+        text.append(
+            f"The model leaves out {c.effect.replace('_', ' ')}: {spec.physics}. Fitted "
+            f"{_fmt_params(c.params, c.uncertainty)}."
+        )
+    f = res.fit
+    text.append(
+        f"With {'it' if len(res.chosen) == 1 else 'them'} the loss falls from "
+        f"{f['before']:.0f} to {f['after']:.0f}"
+        + (
+            f"; on the {f['heldout_segment_m']:g} m segment, left out of the fit, from "
+            f"{f['heldout_before']:.0f} to {f['heldout_after']:.0f}"
+            if f.get("heldout_segment_m") is not None
+            else ""
+        )
+        + "."
+    )
+    for a, b, cos in res.confounded:
+        if any(c.effect in (a, b) for c in res.chosen):
+            text.append(
+                f"{a} and {b} leave similar signatures (cosine {cos:+.2f}): the data separate "
+                "them less well than the other candidates."
+            )
+    return " ".join(text)
+
+
+def plot_mismatch_map(z: Mapping[str, float], path: Path, title: str) -> Path:
+    """Heat map of z-scores: rows = channel and statistic, columns = segment and band."""
+    rows: dict[str, dict[str, float]] = {}
+    cols: list[str] = []
+    for key, val in z.items():
+        seg, ch, stat, band = _parse_key(key)
+        r = f"{ch} {_STAT_WORDS.get(stat, stat)}"
+        c = f"{seg:g} m" + (f" {band[0]:g}-{band[1]:g}" if band else "")
+        rows.setdefault(r, {})[c] = val
+        if c not in cols:
+            cols.append(c)
+    cols.sort(key=lambda c: (float(c.split(" m")[0]), c))
+    names = sorted(rows)
+    grid = np.full((len(names), len(cols)), np.nan)
+    for i, r in enumerate(names):
+        for j, c in enumerate(cols):
+            grid[i, j] = rows[r].get(c, np.nan)
+    fig, ax = plt.subplots(figsize=(max(6, 0.28 * len(cols) + 3), max(3, 0.3 * len(names) + 1.5)))
+    im = ax.imshow(np.clip(grid, -8, 8), cmap="RdBu_r", vmin=-8, vmax=8, aspect="auto")
+    ax.set_yticks(range(len(names)), names, fontsize=6)
+    ax.set_xticks(range(len(cols)), cols, fontsize=5, rotation=90)
+    fig.colorbar(im, ax=ax, label="z (recording - ensemble) / spread")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _img(path: Path, caption: str) -> str:
+    data = base64.b64encode(path.read_bytes()).decode()
+    return (
+        f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+    )
+
+
+def write_diagnosis_report(
+    res: DiagnosisResult,
+    out_dir: Path,
+    context: Mapping[str, Any] | None = None,
+    extra_plots: list[tuple[Path, str]] | None = None,
+) -> dict[str, Path]:
+    """Write ``diagnosis.json``, ``report.md``, ``report.html`` and the maps into ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    doc = result_json(res, context)
+    files: dict[str, Path] = {}
+    js = out_dir / "diagnosis.json"
+    js.write_text(json.dumps(doc, indent=2, default=float) + "\n")
+    files["json"] = js
+    plots = [
+        (
+            plot_mismatch_map(
+                res.z, out_dir / "mismatch_before.png", "mismatch against the baseline"
+            ),
+            "Mismatch map, baseline",
+        )
+    ]
+    if res.chosen:
+        plots.append(
+            (
+                plot_mismatch_map(
+                    res.z_after, out_dir / "mismatch_after.png", "mismatch against the fitted model"
+                ),
+                "Mismatch map, fitted model",
+            )
+        )
+    plots += extra_plots or []
+    md = ["# Diagnosis", "", f"**Verdict: {res.verdict}.**", "", doc["explanation"], ""]
+    if res.mismatches:
+        md += [
+            "## Where the recording differs",
+            "",
+            "| segment | channel | statistic | band (Hz) | recorded | baseline | z |",
+            "|---:|---|---|---|---:|---:|---:|",
+        ]
+        for m in doc["mismatches"][:30]:
+            band = "-" if m["band_hz"] is None else f"{m['band_hz'][0]:g}-{m['band_hz'][1]:g}"
+            md.append(
+                f"| {m['segment_m']:g} m | {m['channel']} | {m['statistic']} | {band} | "
+                f"{m['recorded']:.4g} | {m['simulated']:.4g} | {m['z']:+.1f} |"
+            )
+        md.append("")
+    if res.candidates:
+        md += [
+            "## Candidate effects, ranked",
+            "",
+            "| effect | score | linear estimate |",
+            "|---|---:|---|",
+        ]
+        for c in res.candidates:
+            md.append(f"| {c.effect} | {c.score:.2f} | {_fmt_params(c.params)} |")
+        md.append("")
+    md += ["## Plots", ""] + [f"![{cap}]({p.name})" for p, cap in plots]
+    (out_dir / "report.md").write_text("\n".join(md) + "\n")
+    files["md"] = out_dir / "report.md"
+    body = [
+        f"<h1>Diagnosis: {html.escape(res.verdict)}</h1>",
+        f"<p>{html.escape(doc['explanation'])}</p>",
+    ]
+    body += [_img(p, cap) for p, cap in plots]
+    (out_dir / "report.html").write_text(
+        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>Diagnosis</title>'
+        "<style>body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px}"
+        "img{max-width:100%}</style></head><body>" + "\n".join(body) + "</body></html>\n"
+    )
+    files["html"] = out_dir / "report.html"
+    for p, _ in plots:
+        files[p.stem] = p
+    return files

@@ -231,7 +231,13 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 
 # -- main -------------------------------------------------------------------------------
 
-_COMMANDS = (_add_demo, _add_check, _add_analyze, _add_recover)
+def _add_dgps(sub: argparse._SubParsersAction) -> None:
+    from datas.postproc.dgps_cli import add_dgps
+
+    add_dgps(sub)
+
+
+_COMMANDS = (_add_demo, _add_check, _add_analyze, _add_dgps, _add_recover)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -237,7 +237,13 @@ def _add_dgps(sub: argparse._SubParsersAction) -> None:
     add_dgps(sub)
 
 
-_COMMANDS = (_add_demo, _add_check, _add_analyze, _add_dgps, _add_recover)
+def _add_view(sub: argparse._SubParsersAction) -> None:
+    from datas.view.cli import add_view
+
+    add_view(sub)
+
+
+_COMMANDS = (_add_demo, _add_check, _add_analyze, _add_dgps, _add_view, _add_recover)
 
 
 def build_parser() -> argparse.ArgumentParser:

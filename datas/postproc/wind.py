@@ -90,7 +90,8 @@ def circular_std_deg(direction_deg: NDArray[np.float64]) -> float:
     """Circular standard deviation sqrt(-2 ln R) of unit vectors, degrees (Mardia)."""
     a = np.radians(direction_deg)
     R = np.hypot(np.mean(np.sin(a)), np.mean(np.cos(a)))
-    return float(np.degrees(np.sqrt(-2.0 * np.log(max(R, 1e-12)))))
+    R = min(max(R, 1e-12), 1.0)  # rounding can put R a hair above 1 for equal directions
+    return float(np.degrees(np.sqrt(-2.0 * np.log(R))))
 
 
 def power_law(U_ref: float, z: NDArray[np.float64] | float, m: float) -> NDArray[np.float64]:

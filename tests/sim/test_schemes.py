@@ -1,0 +1,127 @@
+"""Time schemes: RK4 and IMEX agree; the kernels run without numba; determinism; errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from datas.errors import SimulationError
+from datas.sim import SimConfig, TetherParams, create_time_scheme, simulate_segment
+from datas.sim import kernels as kn
+from datas.sim.config import resolve
+from datas.sim.run import _failure
+
+
+def test_rk4_and_imex_agree_on_the_same_case():
+    """30 s at 15 m, same seed: trajectories agree to a few mm, tension to 0.1 N."""
+    a = simulate_segment(SimConfig(scheme="imex"), 15.0, 30.0, seed=7)
+    b = simulate_segment(SimConfig(scheme="rk4"), 15.0, 30.0, seed=7)
+    assert a.dt_s > 50 * b.dt_s  # the point of the fast scheme
+    assert np.max(np.abs(a.cg_m - b.cg_m)) < 1e-4
+    assert np.max(np.abs(a.euler_rad - b.euler_rad)) < 1e-4
+    assert np.max(np.abs(a.tension_top_n - b.tension_top_n)) < 0.1
+    assert np.std(a.tension_top_n) > 1.0  # not a trivial case
+
+
+def test_schemes_by_name():
+    assert create_time_scheme("rk4").run is kn.run_rk4
+    assert create_time_scheme("imex").run is kn.run_imex
+    with pytest.raises(SimulationError, match="unknown time scheme 'euler'"):
+        create_time_scheme("euler")
+
+
+_NOJIT = r"""
+import json, sys
+from dataclasses import replace
+import numpy as np
+from datas.sim import SimConfig, TetherParams, simulate_segment
+out = {}
+for scheme in ("imex", "rk4"):
+    dt = 0.005 if scheme == "imex" else 2e-3
+    cfg = SimConfig(scheme=scheme, tether=TetherParams(n=3), dt_s=dt)
+    r = simulate_segment(cfg, 45.0, 0.1, seed=1)
+    out[scheme] = [r.cg_m[-1].tolist(), float(r.tension_top_n[-1])]
+print(json.dumps(out))
+"""
+
+
+def test_kernels_without_jit_match():
+    """The same tiny case with NUMBA_DISABLE_JIT=1 (pure Python) gives the same numbers."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    p = subprocess.run(
+        [sys.executable, "-c", _NOJIT], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert p.returncode == 0, p.stderr
+    nojit = json.loads(p.stdout.strip().splitlines()[-1])
+    for scheme in ("imex", "rk4"):
+        cfg = SimConfig(
+            scheme=scheme, tether=TetherParams(n=3), dt_s=0.005 if scheme == "imex" else 2e-3
+        )
+        r = simulate_segment(cfg, 45.0, 0.1, seed=1)
+        assert r.cg_m[-1] == pytest.approx(nojit[scheme][0], abs=1e-10)
+        assert r.tension_top_n[-1] == pytest.approx(nojit[scheme][1], abs=1e-7)
+
+
+def test_determinism(short_run_15):
+    again = simulate_segment(SimConfig(), 15.0, 200.0, seed=3)
+    assert np.array_equal(again.cg_m, short_run_15.cg_m)
+    assert np.array_equal(again.tension_top_n, short_run_15.tension_top_n)
+    assert np.array_equal(again.anemometers.speed_mps, short_run_15.anemometers.speed_mps)
+    other = simulate_segment(SimConfig(), 15.0, 200.0, seed=4)
+    assert not np.allclose(other.cg_m[-1], short_run_15.cg_m[-1])
+
+
+def test_progress_callback():
+    calls = []
+    simulate_segment(SimConfig(), 45.0, 50.0, seed=0, progress=lambda d, t: calls.append((d, t)))
+    assert [c[0] for c in calls] == [20.0, 40.0, 50.0]
+    assert all(c[1] == 50.0 for c in calls)
+
+
+def test_output_grid(short_run_15):
+    r = short_run_15
+    assert r.t_s[0] == 0.0 and r.t_s[-1] == pytest.approx(200.0)
+    assert np.allclose(np.diff(r.t_s), 0.02)
+    assert r.cg_m.shape == (r.t_s.size, 3)
+    # the run starts from the static equilibrium
+    assert r.cg_m[0] == pytest.approx(r.X0[6 * 9 : 6 * 9 + 3])
+    assert 0.02 / r.dt_s == pytest.approx(round(0.02 / r.dt_s))
+
+
+def test_nan_is_reported_with_time_and_node():
+    res = resolve(SimConfig(), 15.0)
+    X = np.zeros(66)
+    X[4] = np.nan  # y of node 2
+    info = np.zeros(3)
+    ring, rs = np.zeros(10), np.zeros(kn.RS_SIZE)
+    from datas.sim.integrator import Model
+
+    m = Model(res)
+    out = np.zeros((3, kn.O_SIZE))
+    st = kn.run_rk4(X, 0, 2, 1e-4, 1, m.P, m.W, out, np.zeros((3, 0)), 1, ring, rs, info)
+    assert st == kn.ST_NAN and info[0] == pytest.approx(1e-4)
+    err = _failure(st, info, res, "rk4", 1e-4)
+    assert "t = 0.0001 s" in str(err) and "position of tether node 1" in str(err)
+    # the index names the state
+    for i, where in [
+        (4, "position of tether node 2"),
+        (30, "velocity of tether node 2"),
+        (56, "aerostat state z"),
+        (65, "aerostat state r"),
+    ]:
+        assert where in str(_failure(kn.ST_NAN, np.array([1.0, i, 0.0]), res, "rk4", 1e-4))
+
+
+def test_x_start_checked():
+    with pytest.raises(Exception, match="X_start must be 66 finite values"):
+        simulate_segment(SimConfig(), 15.0, 1.0, seed=0, X_start=np.zeros(5))
+
+
+def test_n_elements_other_than_ten():
+    r = simulate_segment(SimConfig(tether=TetherParams(n=5)), 30.0, 10.0, seed=0)
+    assert r.X0.size == 36 and np.all(np.isfinite(r.cg_m))

@@ -1,0 +1,847 @@
+"""Fake devices: a scripted in-memory transport, and fixture streams served on ptys and sockets.
+
+* :class:`ScriptedTransport` - a :class:`~datas.drivers.transport.Transport` that returns
+  given chunks, answers writes, and then goes silent or loses its link: reader tests without
+  any operating-system resource.
+* :class:`PtyDevice` and :class:`TcpDevice` - a recorded device stream
+  (:class:`~datas.fixtures_format.FixtureDevice`) served as the real thing would be: a serial
+  device on a pseudo-terminal pair (``os.openpty``; the recorder opens the slave's path,
+  through a symlink, with pyserial), a SeriaLan port on a TCP socket bound to 127.0.0.1 (never
+  another address). Each answers the recorder's start-up commands (``<OK`` by default), then
+  plays the bytes at their recorded pace, ``speed`` times faster, from a common start
+  (:meth:`ReplayDevice.begin`).
+
+Faults (:class:`Fault`, :func:`parse_faults`) are injected at stated times of the fixture:
+
+* ``unplug`` (serial): the pty is closed, as a USB adapter pulled out, and after
+  ``duration_s`` a new pty appears at the same path (the symlink is moved);
+* ``drop`` (tcp): the connection is closed; the listening socket stays, so the recorder can
+  reconnect at once;
+* ``silence`` (tcp): the connection goes silent without closing, as a half-open WLAN link; it
+  stays dead, and a new connection is served;
+* ``corrupt``: one byte in the body of each of the next ``count`` frames is flipped (their
+  CRC fails).
+
+Each fault's effect is recorded as an :class:`Outage`: when it started, when the stream
+resumed (the recorder reconnected and its start-up commands were answered), and exactly which
+byte ranges of the fixture stream were never delivered, or were corrupted. While the link is
+down, the fixture's bytes are lost, as they would be in the field.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import re
+import select
+import socket
+import struct
+import threading
+import time
+from collections import deque
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from datas.drivers.transport import LinkLostError
+from datas.errors import ConfigError
+from datas.fixtures_format import FixtureDevice
+
+__all__ = [
+    "FAULT_KINDS",
+    "Fault",
+    "Outage",
+    "PtyDevice",
+    "ReplayDevice",
+    "ScriptedTransport",
+    "TcpDevice",
+    "parse_faults",
+]
+
+FAULT_KINDS = ("unplug", "drop", "silence", "corrupt")
+_FAULT = re.compile(
+    r"^(?P<kind>[a-z]+):(?P<dev>[A-Za-z][A-Za-z0-9_-]*)@(?P<at>\d+(?:\.\d*)?)"
+    r"(?:\+(?P<dur>\d+(?:\.\d*)?))?(?:x(?P<n>\d+))?$"
+)
+_HANDSHAKE_QUIET_S = 0.3  # no command for this long after connecting: streaming resumes
+_DRAIN_S = 0.2  # longest wait for the recorder to read what is in flight before an unplug
+
+
+# --------------------------------------------------------------------------- scripted
+
+
+class ScriptedTransport:
+    """An in-memory transport: given chunks, then silence or a lost link.
+
+    Parameters
+    ----------
+    chunks : iterable of bytes
+        Returned by successive reads, one each: chunk ``k`` not before ``k * interval`` s
+        after the first read (a steady pace, whatever the sleeps' overshoot).
+    replies : dict of bytes to bytes, optional
+        Written command (without its CR LF) -> bytes the next read returns first.
+    then : {"silence", "lost"}
+        After the last chunk: reads return ``b""`` (after `timeout`), or raise
+        :class:`~datas.drivers.transport.LinkLostError`.
+    interval, timeout : float
+        Seconds a read waits before a chunk, and before returning nothing.
+
+    Examples
+    --------
+    >>> t = ScriptedTransport([b"abc", b"def"], replies={b"LOG X": b"<OK\\r\\n"}, timeout=0)
+    >>> t.write(b"LOG X\\r\\n"), t.read(), t.read(), t.read(), t.read()
+    (7, b'<OK\\r\\n', b'abc', b'def', b'')
+    >>> t.written
+    [b'LOG X\\r\\n']
+    """
+
+    def __init__(
+        self,
+        chunks: Iterable[bytes],
+        *,
+        replies: dict[bytes, bytes] | None = None,
+        then: str = "silence",
+        interval: float = 0.0,
+        timeout: float = 0.01,
+    ) -> None:
+        if then not in ("silence", "lost"):
+            raise ValueError(f"then must be 'silence' or 'lost', got {then!r}")
+        self._chunks = deque(bytes(c) for c in chunks)
+        self._replies = dict(replies or {})
+        self._then = then
+        self._interval = interval
+        self._timeout = timeout
+        self._pending: deque[bytes] = deque()
+        self._start: float | None = None
+        self._k = 0
+        self.written: list[bytes] = []
+        self.closed = False
+
+    def read(self, size: int = 4096) -> bytes:
+        if self.closed:
+            raise LinkLostError("transport is closed")
+        if self._pending:
+            return self._pending.popleft()
+        if self._chunks:
+            now = time.monotonic()
+            if self._start is None:
+                self._start = now
+            wait = self._start + self._k * self._interval - now
+            if wait > 0:
+                time.sleep(wait)
+            self._k += 1
+            return self._chunks.popleft()
+        if self._then == "lost":
+            raise LinkLostError("scripted link lost")
+        if self._timeout:
+            time.sleep(self._timeout)
+        return b""
+
+    def write(self, data: bytes) -> int:
+        if self.closed:
+            raise LinkLostError("transport is closed")
+        self.written.append(bytes(data))
+        reply = self._replies.get(bytes(data).rstrip(b"\r\n"))
+        if reply:
+            self._pending.append(reply)
+        return len(data)
+
+    def close(self) -> None:
+        self.closed = True
+
+
+# --------------------------------------------------------------------------- faults
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault to inject into a replayed device stream.
+
+    Attributes
+    ----------
+    kind : str
+        ``"unplug"``, ``"drop"``, ``"silence"`` or ``"corrupt"`` (:data:`FAULT_KINDS`).
+    device : str
+        The device.
+    at_s : float
+        When, s of fixture time from the start.
+    duration_s : float
+        ``unplug``: how long the device stays away, s (default 2).
+    count : int
+        ``corrupt``: frames corrupted (default 3).
+    """
+
+    kind: str
+    device: str
+    at_s: float
+    duration_s: float = 2.0
+    count: int = 3
+
+    def __post_init__(self) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise ConfigError(
+                f"fault kind must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}"
+            )
+        if not (self.at_s >= 0 and self.duration_s >= 0 and self.count >= 1):
+            raise ConfigError(f"fault {self}: times must be >= 0 and count >= 1")
+
+    def __str__(self) -> str:
+        extra = f"+{self.duration_s:g}" if self.kind == "unplug" else ""
+        extra += f"x{self.count}" if self.kind == "corrupt" else ""
+        return f"{self.kind}:{self.device}@{self.at_s:g}{extra}"
+
+
+def parse_faults(spec: str) -> tuple[Fault, ...]:
+    """Faults from ``KIND:DEVICE@SECONDS[+DURATION][xCOUNT]``, comma-separated.
+
+    Examples
+    --------
+    >>> [str(f) for f in parse_faults("unplug:base@40+2, drop:rover@70, corrupt:rover@95x4")]
+    ['unplug:base@40+2', 'drop:rover@70', 'corrupt:rover@95x4']
+
+    Raises
+    ------
+    ConfigError
+        A part that does not parse (one line naming it).
+    """
+    out = []
+    for part in spec.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        m = _FAULT.match(part)
+        if m is None:
+            raise ConfigError(
+                f"fault {part!r}: expected KIND:DEVICE@SECONDS[+DURATION][xCOUNT], "
+                "e.g. unplug:base@40+2, drop:rover@70, silence:rover@100, corrupt:rover@120x5"
+            )
+        kw: dict[str, float | int] = {}
+        if m.group("dur") is not None:
+            kw["duration_s"] = float(m.group("dur"))
+        if m.group("n") is not None:
+            kw["count"] = int(m.group("n"))
+        out.append(Fault(m.group("kind"), m.group("dev"), float(m.group("at")), **kw))  # type: ignore[arg-type]
+    return tuple(sorted(out, key=lambda f: f.at_s))
+
+
+@dataclass
+class Outage:
+    """What a fault (or a disconnection) did to a replayed stream.
+
+    Attributes
+    ----------
+    device, kind : str
+        The device; the fault's kind, or ``"disconnected"`` when the recorder went away.
+    start_s : float
+        Fixture time the outage began, s.
+    end_s : float or None
+        Fixture time the stream resumed, s (None: it never did).
+    lost : list of (int, int)
+        Fixture stream byte ranges ``[start, end)`` never delivered.
+    corrupted : list of int
+        Stream offsets of the frames corrupted (``corrupt``).
+    """
+
+    device: str
+    kind: str
+    start_s: float
+    end_s: float | None = None
+    lost: list[tuple[int, int]] = field(default_factory=list)
+    corrupted: list[int] = field(default_factory=list)
+
+    @property
+    def resume_s(self) -> float | None:
+        """Fixture seconds from the fault to the stream resuming."""
+        return None if self.end_s is None else self.end_s - self.start_s
+
+    def add_lost(self, start: int, end: int) -> None:
+        if end <= start:
+            return
+        if self.lost and self.lost[-1][1] == start:
+            self.lost[-1] = (self.lost[-1][0], end)
+        else:
+            self.lost.append((start, end))
+
+    def hits(self, start: int, end: int) -> bool:
+        """Whether stream bytes ``[start, end)`` were lost or corrupted."""
+        if any(a < end and start < b for a, b in self.lost):
+            return True
+        return any(start <= c < end for c in self.corrupted)
+
+
+def _novatel_frames(data: bytes) -> list[tuple[int, int]]:
+    """(start, length) of the binary NovAtel frames in `data` (sync AA 44 12)."""
+    out = []
+    i = data.find(b"\xaa\x44\x12")
+    while i >= 0 and i + 10 <= len(data):
+        hlen = data[i + 3]
+        (mlen,) = struct.unpack_from("<H", data, i + 8)
+        n = hlen + mlen + 4
+        if hlen >= 28 and i + n <= len(data):
+            out.append((i, n))
+            i = data.find(b"\xaa\x44\x12", i + n)
+        else:
+            i = data.find(b"\xaa\x44\x12", i + 1)
+    return out
+
+
+# --------------------------------------------------------------------------- replay devices
+
+
+class ReplayDevice:
+    """A fixture device served to the recorder: the common part of pty and TCP devices.
+
+    Parameters
+    ----------
+    device : FixtureDevice
+        The stream and its start-up replies.
+    speed : float
+        Play this many times faster than recorded.
+    faults : iterable of Fault
+        This device's faults.
+
+    Notes
+    -----
+    One thread per device (:meth:`start`, :meth:`stop`). Before :meth:`begin` it only
+    answers commands; afterwards it plays the stream on its timeline. Everything it reports
+    (:attr:`outages`, :attr:`delivered`) is in fixture stream offsets and fixture seconds.
+    """
+
+    kind = "base"
+
+    def __init__(
+        self, device: FixtureDevice, *, speed: float = 1.0, faults: Iterable[Fault] = ()
+    ) -> None:
+        if not speed > 0:
+            raise ConfigError(f"speed must be > 0, got {speed!r}")
+        self.device = device
+        self.speed = float(speed)
+        self.faults = tuple(
+            sorted((f for f in faults if f.device == device.name), key=lambda f: f.at_s)
+        )
+        for f in self.faults:
+            self._check_fault(f)
+        self._thread = threading.Thread(target=self._run, name=f"datas-fake-{device.name}")
+        self._stop = threading.Event()
+        self._begun = threading.Event()
+        self.ready = threading.Event()  # a client is connected and its commands answered
+        self.done = threading.Event()  # every chunk was delivered or lost
+        self.error: BaseException | None = None
+        self._t0 = 0.0
+        self._out: deque[list] = deque()  # [offset or None, bytes]
+        self._rx = bytearray()
+        self._session_cmds = 0
+        self._last_rx = 0.0
+        self._connected_at: float | None = None
+        self._streaming = False
+        self._outage: Outage | None = None
+        self.outages: list[Outage] = []
+        self.commands: list[str] = []
+        self.delivered: list[tuple[float, int]] = []  # (real monotonic s, stream offset end)
+        self.written_total = 0  # bytes written to clients, replies included
+        self.lost_in_flight = 0  # bytes written but lost in the OS buffers at an unplug
+        self.connections = 0
+        self._frames = (
+            _novatel_frames(device.data) if any(f.kind == "corrupt" for f in self.faults) else []
+        )
+        self._corrupt_at: dict[int, int] = {}  # flip position -> frame start
+
+    # ---------------------------------------------------------------- public
+
+    @property
+    def url(self) -> str:
+        """The pyserial URL the recorder opens."""
+        raise NotImplementedError
+
+    def start(self) -> None:
+        self._open()
+        self._thread.start()
+
+    def begin(self, t0: float) -> None:
+        """Start the timeline: chunk k is due at real ``t0 + arrival_k / speed``."""
+        self._t0 = t0
+        self._begun.set()
+
+    def fixture_time(self, real: float | None = None) -> float:
+        """Fixture seconds at real monotonic time `real` (now by default)."""
+        r = time.monotonic() if real is None else real
+        return (r - self._t0) * self.speed
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout)
+        self._close_all()
+
+    # ---------------------------------------------------------------- the loop
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as e:  # noqa: BLE001 - reported through .error
+            self.error = e
+        finally:
+            self.done.set()
+
+    def _loop(self) -> None:
+        dev = self.device
+        chunks = list(dev.chunks())
+        k = 0
+        faults = deque(self.faults)
+        pending_returns: list[tuple[float, Fault]] = []  # (fixture s, unplug) to plug back
+        while not self._stop.is_set():
+            now = time.monotonic()
+            self._poll_link(now)
+            if self._begun.is_set():
+                ft = self.fixture_time(now)
+                while faults and faults[0].at_s <= ft:
+                    f = faults.popleft()
+                    self._inject(f, k, chunks)
+                    if f.kind == "unplug":
+                        pending_returns.append((f.at_s + f.duration_s, f))
+                for item in list(pending_returns):
+                    if item[0] <= ft:
+                        pending_returns.remove(item)
+                        self._plug_back()
+                while k < len(chunks) and self._t0 + chunks[k][0] / 1e9 / self.speed <= now:
+                    _, off, data = chunks[k]
+                    self._deliver_chunk(off, data)
+                    k += 1
+                if k >= len(chunks) and not self._out and not self.done.is_set():
+                    self.done.set()
+            self._flush_out()
+            timeout = 0.05
+            if self._begun.is_set() and k < len(chunks):
+                due = self._t0 + chunks[k][0] / 1e9 / self.speed
+                timeout = min(timeout, max(0.0, due - time.monotonic()))
+            self._wait(timeout)
+
+    def _deliver_chunk(self, off: int, data: bytes) -> None:
+        if not self._streaming:
+            o = self._outage
+            if o is None:
+                o = self._outage = Outage(self.device.name, "disconnected", self.fixture_time())
+                self.outages.append(o)
+            o.add_lost(off, off + len(data))
+            return
+        if self._corrupt_at:
+            buf = bytearray(data)
+            for pos in [p for p in self._corrupt_at if off <= p < off + len(data)]:
+                buf[pos - off] ^= 0xFF
+                del self._corrupt_at[pos]
+            data = bytes(buf)
+        self._out.append([off, data])
+
+    def _reply(self, data: bytes) -> None:
+        if data:
+            self._out.append([None, data])
+
+    def _flush_out(self) -> None:
+        while self._out:
+            off, data = self._out[0]
+            try:
+                n = self._send(data)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self._link_lost("write failed")
+                return
+            if n <= 0:
+                return
+            self.written_total += n
+            if off is not None:
+                self.delivered.append((time.monotonic(), off + n))
+            if n < len(data):
+                self._out[0] = [None if off is None else off + n, data[n:]]
+                return
+            self._out.popleft()
+
+    def _drop_out(self) -> None:
+        """The link went down: whatever was not written yet is lost."""
+        o = self._outage
+        for off, data in self._out:
+            if off is not None and o is not None:
+                o.add_lost(off, off + len(data))
+        self._out.clear()
+
+    def _handle_rx(self, data: bytes) -> None:
+        self._rx += data
+        self._last_rx = time.monotonic()
+        while True:
+            m = re.search(rb"\r\n|\r|\n", self._rx)
+            if m is None:
+                if len(self._rx) > 4096:
+                    self._rx.clear()
+                return
+            line = bytes(self._rx[: m.start()]).decode("ascii", "replace").strip()
+            del self._rx[: m.end()]
+            if not line:
+                continue
+            self.commands.append(line)
+            self._session_cmds += 1
+            self._reply(self.device.reply_to(line))
+
+    def _on_connect(self, now: float) -> None:
+        self.connections += 1
+        self._connected_at = now
+        self._last_rx = now
+        self._session_cmds = 0
+        self._rx.clear()
+        self._streaming = False
+
+    def _check_handshake(self, now: float) -> None:
+        if self._streaming or self._connected_at is None:
+            return
+        n = len(self.device.commands)
+        quiet = now - max(self._last_rx, self._connected_at) > _HANDSHAKE_QUIET_S
+        if (self._session_cmds >= n and not self._out) or quiet:
+            self._streaming = True
+            self.ready.set()
+            if self._outage is not None:
+                if self._begun.is_set():
+                    self._outage.end_s = self.fixture_time(now)
+                self._outage = None
+
+    def _link_lost(self, why: str) -> None:
+        """The recorder's side went away (not a fault we injected)."""
+        self._streaming = False
+        self._connected_at = None
+        if self._outage is None and self._begun.is_set() and not self.done.is_set():
+            self._outage = Outage(self.device.name, "disconnected", self.fixture_time())
+            self.outages.append(self._outage)
+        self._drop_out()
+        self._disconnect()
+
+    def _inject(self, f: Fault, k: int, chunks: list[tuple[int, int, bytes]]) -> None:
+        ft = self.fixture_time()
+        if f.kind == "corrupt":
+            o = Outage(self.device.name, "corrupt", f.at_s, f.at_s)
+            pos = chunks[k][1] if k < len(chunks) else len(self.device.data)
+            frames = [fr for fr in self._frames if fr[0] >= pos][: f.count]
+            if not frames:  # not a NovAtel stream: flip bytes 50 apart
+                frames = [
+                    (pos + 50 * i, 1)
+                    for i in range(f.count)
+                    if pos + 50 * i < len(self.device.data)
+                ]
+            for start, n in frames:
+                flip = start + min(28 + max(0, (n - 32) // 2), n - 1)
+                self._corrupt_at[flip] = start
+                o.corrupted.append(start)
+            self.outages.append(o)
+            return
+        o = Outage(self.device.name, f.kind, ft)
+        if self._outage is not None:  # already down: the new fault extends the outage
+            self._outage.kind += f"+{f.kind}"
+            return
+        self._outage = o
+        self.outages.append(o)
+        self._streaming = False
+        self._fault_down(f)
+
+    # ---------------------------------------------------------------- backend
+
+    def _check_fault(self, f: Fault) -> None:
+        pass
+
+    def _open(self) -> None:
+        raise NotImplementedError
+
+    def _poll_link(self, now: float) -> None:
+        raise NotImplementedError
+
+    def _send(self, data: bytes) -> int:
+        raise NotImplementedError
+
+    def _wait(self, timeout: float) -> None:
+        raise NotImplementedError
+
+    def _disconnect(self) -> None:
+        raise NotImplementedError
+
+    def _fault_down(self, f: Fault) -> None:
+        raise NotImplementedError
+
+    def _plug_back(self) -> None:
+        pass
+
+    def _close_all(self) -> None:
+        raise NotImplementedError
+
+
+class PtyDevice(ReplayDevice):
+    """A serial device served on a pty pair, at a stable path (a symlink to the slave).
+
+    Parameters
+    ----------
+    device : FixtureDevice
+    link : Path
+        The path the recorder opens (a symlink to the current pty's slave).
+    speed, faults
+        As in :class:`ReplayDevice`. Faults: ``unplug``, ``corrupt``.
+    """
+
+    kind = "serial"
+
+    def __init__(self, device: FixtureDevice, link: str | os.PathLike[str], **kw: Any) -> None:
+        self.link = Path(link)
+        self._master: int | None = None
+        self._slave_name = ""
+        self._was_open = False
+        super().__init__(device, **kw)
+
+    def _check_fault(self, f: Fault) -> None:
+        if f.kind not in ("unplug", "corrupt"):
+            raise ConfigError(
+                f"fault {f}: a serial device can be unplugged or corrupted, not {f.kind}"
+            )
+
+    @property
+    def url(self) -> str:
+        return str(self.link)
+
+    def _open(self) -> None:
+        m, s = os.openpty()
+        import tty  # POSIX only: imported here so that the module loads everywhere
+
+        tty.setraw(m)
+        self._slave_name = os.ttyname(s)
+        os.close(s)
+        os.set_blocking(m, False)
+        self._master = m
+        self._was_open = False
+        tmp = self.link.with_name(self.link.name + ".new")
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        os.symlink(self._slave_name, tmp)
+        os.replace(tmp, self.link)
+
+    def _slave_open(self) -> bool:
+        m = self._master
+        if m is None:
+            return False
+        p = select.poll()
+        p.register(m, select.POLLHUP)
+        return not any(ev & select.POLLHUP for _, ev in p.poll(0))
+
+    def _poll_link(self, now: float) -> None:
+        if self._master is None:
+            return
+        is_open = self._slave_open()
+        if is_open and not self._was_open:
+            self._on_connect(now)
+        elif not is_open and self._was_open:
+            self._link_lost("the recorder closed the port")
+        self._was_open = is_open
+        if is_open:
+            try:
+                while True:
+                    data = os.read(self._master, 4096)
+                    if not data:
+                        break
+                    self._handle_rx(data)
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError as e:
+                if e.errno != errno.EIO:
+                    raise
+            self._check_handshake(now)
+
+    def _send(self, data: bytes) -> int:
+        if self._master is None or not self._was_open:
+            raise BlockingIOError
+        return os.write(self._master, data)
+
+    def _wait(self, timeout: float) -> None:
+        if self._master is None or not self._was_open:
+            self._stop.wait(timeout)
+            return
+        want_w = [self._master] if self._out else []
+        select.select([self._master], want_w, [], timeout)
+
+    def _disconnect(self) -> None:
+        self._was_open = False
+
+    def _fault_down(self, f: Fault) -> None:
+        # unplug: the path disappears, what is in flight is read or lost, the pty closes
+        try:
+            self.link.unlink()
+        except FileNotFoundError:
+            pass
+        end = time.monotonic() + _DRAIN_S
+        while self._out and time.monotonic() < end:
+            self._flush_out()
+            time.sleep(0.002)
+        self._drop_out()
+        unread = self._unread(end)
+        if unread and self._outage is not None:
+            last = self.delivered[-1][1] if self.delivered else 0
+            self._outage.add_lost(max(0, last - unread), last)
+            self.lost_in_flight += unread
+        if self._master is not None:
+            os.close(self._master)
+            self._master = None
+        self._was_open = False
+        self._connected_at = None
+
+    def _unread(self, deadline: float) -> int:
+        """Bytes still waiting in the slave's input queue, after waiting up to `deadline`."""
+        import fcntl
+        import termios
+
+        try:
+            fd = os.open(self._slave_name, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+        except OSError:
+            return 0
+        try:
+            buf = struct.pack("i", 0)
+            while True:
+                n = struct.unpack("i", fcntl.ioctl(fd, termios.FIONREAD, buf))[0]
+                if n == 0 or time.monotonic() >= deadline:
+                    return n
+                time.sleep(0.002)
+        finally:
+            os.close(fd)
+
+    def _plug_back(self) -> None:
+        self._open()
+
+    def _close_all(self) -> None:
+        if self._master is not None:
+            os.close(self._master)
+            self._master = None
+        try:
+            if self.link.is_symlink():
+                self.link.unlink()
+        except OSError:
+            pass
+
+
+class TcpDevice(ReplayDevice):
+    """A SeriaLan port served on a TCP socket bound to 127.0.0.1.
+
+    Parameters
+    ----------
+    device : FixtureDevice
+    port : int
+        0 picks a free one (see :attr:`port`).
+    speed, faults
+        As in :class:`ReplayDevice`. Faults: ``drop``, ``silence``, ``corrupt``.
+    """
+
+    kind = "tcp"
+
+    def __init__(self, device: FixtureDevice, port: int = 0, **kw: Any) -> None:
+        self._want_port = int(port)
+        self._listen: socket.socket | None = None
+        self._client: socket.socket | None = None
+        self._dead: list[socket.socket] = []  # silenced connections, held open
+        super().__init__(device, **kw)
+
+    def _check_fault(self, f: Fault) -> None:
+        if f.kind not in ("drop", "silence", "corrupt"):
+            raise ConfigError(
+                f"fault {f}: a TCP device can drop, go silent or be corrupted, not {f.kind}"
+            )
+
+    @property
+    def port(self) -> int:
+        assert self._listen is not None
+        return int(self._listen.getsockname()[1])
+
+    @property
+    def url(self) -> str:
+        return f"socket://127.0.0.1:{self.port}"
+
+    def _open(self) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind(("127.0.0.1", self._want_port))
+        s.listen(4)
+        s.setblocking(False)
+        self._listen = s
+
+    def _poll_link(self, now: float) -> None:
+        assert self._listen is not None
+        try:
+            c, _ = self._listen.accept()
+        except (BlockingIOError, InterruptedError):
+            c = None
+        if c is not None:
+            c.setblocking(False)
+            c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            if self._client is not None:  # a silenced link is replaced, or a second client
+                self._dead.append(self._client)
+                self._drop_out()
+            self._client = c
+            self._on_connect(now)
+        for d in list(self._dead):  # discard what the dead links still send; notice closes
+            try:
+                if d.recv(4096) == b"":
+                    self._dead.remove(d)
+                    d.close()
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError:
+                self._dead.remove(d)
+                d.close()
+        if self._client is not None:
+            try:
+                while True:
+                    data = self._client.recv(4096)
+                    if not data:
+                        self._link_lost("the recorder closed the connection")
+                        return
+                    self._handle_rx(data)
+            except (BlockingIOError, InterruptedError):
+                pass
+            except OSError:
+                self._link_lost("connection reset")
+                return
+            self._check_handshake(now)
+
+    def _send(self, data: bytes) -> int:
+        if self._client is None or (not self._streaming and self._connected_at is None):
+            raise BlockingIOError
+        return self._client.send(data)
+
+    def _wait(self, timeout: float) -> None:
+        rs = [s for s in (self._listen, self._client, *self._dead) if s is not None]
+        ws = [self._client] if self._client is not None and self._out else []
+        select.select(rs, ws, [], timeout)
+
+    def _disconnect(self) -> None:
+        c, self._client = self._client, None
+        if c is not None:
+            try:
+                c.close()
+            except OSError:
+                pass
+
+    def _fault_down(self, f: Fault) -> None:
+        self._drop_out()
+        c, self._client = self._client, None
+        self._connected_at = None
+        if c is None:
+            return
+        if f.kind == "silence":
+            self._dead.append(c)  # open, but nothing more is sent or answered
+            return
+        try:
+            c.shutdown(socket.SHUT_WR)  # what was sent is delivered, then end of stream
+        except OSError:
+            pass
+        self._dead.append(c)  # closed once the recorder closes its side
+
+    def _close_all(self) -> None:
+        for s in (self._client, *self._dead, self._listen):
+            if s is not None:
+                try:
+                    s.close()
+                except OSError:
+                    pass
+        self._client = None
+        self._dead = []
+        self._listen = None

@@ -231,6 +231,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 
 # -- main -------------------------------------------------------------------------------
 
+
 def _add_dgps(sub: argparse._SubParsersAction) -> None:
     from datas.postproc.dgps_cli import add_dgps
 
@@ -243,7 +244,22 @@ def _add_view(sub: argparse._SubParsersAction) -> None:
     add_view(sub)
 
 
-_COMMANDS = (_add_demo, _add_check, _add_analyze, _add_dgps, _add_view, _add_recover)
+def _add_diagnose(sub: argparse._SubParsersAction) -> None:
+    from datas.diagnose.cli import add_diagnose, add_validate
+
+    add_validate(sub)
+    add_diagnose(sub)
+
+
+_COMMANDS = (
+    _add_demo,
+    _add_check,
+    _add_analyze,
+    _add_diagnose,
+    _add_dgps,
+    _add_view,
+    _add_recover,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

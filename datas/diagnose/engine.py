@@ -66,10 +66,14 @@ class SummarySource(Protocol):
     def segment_of(self, key: str) -> float: ...
 
 
-def huber(z: np.ndarray, c: float) -> np.ndarray:
-    """Huber's loss: z^2 inside |z| <= c, linear beyond (2 c |z| - c^2)."""
-    a = np.abs(z)
-    return np.where(a <= c, z * z, 2 * c * a - c * c)
+def huber(z: np.ndarray, c: float, clip: float = 6.0) -> np.ndarray:
+    """Huber's loss, z^2 inside |z| <= c and linear beyond, held constant past ``clip``.
+
+    The cap keeps one statistic that jumps (a cross-correlation lag that finds a side
+    peak) from deciding alone: no statistic weighs more than 2 c clip - c^2.
+    """
+    a = np.minimum(np.abs(z), clip)
+    return np.where(a <= c, a * a, 2 * c * a - c * c)
 
 
 @dataclass(frozen=True)
@@ -88,11 +92,12 @@ class EngineConfig:
     huber_c: float = 3.0
     z_flag: float = 4.0
     min_flagged: int = 2
-    null_factor: float = 1.3
+    null_factor: float = 2.0
     max_candidates_fitted: int = 3
     max_effects: int = 2
     refine_iterations: int = 2
     heldout_min_gain: float = 0.05
+    min_relative_gain: float = 0.3
     seed0: int = 1000
     effects: tuple[str, ...] = tuple(EFFECTS)
 
@@ -264,7 +269,9 @@ def run_diagnosis(
     z0 = st.z()
     loss0 = st.loss()
     null = _null_losses(base, cfg.huber_c)
-    threshold = cfg.null_factor * max(null)
+    # a flight the baseline explains scatters about the null's median; the factor is
+    # calibrated on sim-against-sim comparisons (bench/bench_diagnose.py)
+    threshold = cfg.null_factor * float(np.median(null))
     flagged = np.abs(z0) > cfg.z_flag
     segments = np.array([source.segment_of(k) for k in keys])
     mismatches = []
@@ -346,6 +353,8 @@ def run_diagnosis(
         return {sp.id: sp.params(a, spec_base(sp)) for sp, a in extra}
 
     for round_ in range(cfg.max_effects):
+        if round_ > 0 and current_loss <= threshold:
+            break  # what is left is within the sim-against-sim null: nothing more to add
         best = None
         # rank what is left against the residual of the model so far
         zc_round = st.z(current_mean)
@@ -359,6 +368,9 @@ def run_diagnosis(
             )
             ranked.append((loss_e, spec))
         ranked.sort(key=lambda t: t[0])
+        # fit the best few, and only those that explain a fair share of what the best does
+        gain_best = current_loss - ranked[0][0] if ranked else 0.0
+        ranked = [t for t in ranked if current_loss - t[0] >= cfg.min_relative_gain * gain_best]
         for _, spec in ranked[: cfg.max_candidates_fitted]:
             say(f"fitting {spec.id}", 0.5 + 0.4 * (round_ + 0.5) / cfg.max_effects)
             fit = _refine(

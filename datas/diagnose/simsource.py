@@ -1,0 +1,233 @@
+"""Ensembles of simulated flights configured from a recording, as the diagnosis needs them.
+
+:func:`configure_from_recording` reads what a validation must take from the recorded
+flight (wind statistics and profile from its anemometers, tether lengths and durations
+from its segments, the aerostat from its metadata) and returns the baseline
+configuration, the flight's shape and the sampling uncertainty of the configured
+conditions. :class:`SimSummarySource` simulates flights under effect settings (common
+random numbers: the seed fixes the turbulence and the nuisance draws), writes each as a
+flight file, and reads back the same summary statistics as from the recording.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from datas.diagnose.summaries import SummaryConfig, flight_summaries
+from datas.errors import FlightFormatError
+from datas.flight import read_flight
+from datas.postproc.analysis import FlightAnalysis
+from datas.sim.config import AerostatParams, Effects, SimConfig, WindParams
+from datas.sim.output import FlightSpec, simulate_flight, write_flight
+
+__all__ = [
+    "Nuisance",
+    "configure_from_recording",
+    "effects_from_settings",
+    "SimSummarySource",
+    "simulate_summaries",
+]
+
+#: Page parameter names -> Effects fields (baseline-model.md's last table).
+_FIELDS: dict[str, dict[str, str]] = {
+    "vertical_gusts": {"sigma_w": "vertical_gusts_sigma_w", "L_w": "vertical_gusts_L_w"},
+    "wind_direction_meander": {
+        "sigma_theta": "wind_direction_meander_sigma_theta_deg",
+        "tau": "wind_direction_meander_tau_s",
+    },
+    "lateral_forcing": {"gain": "lateral_forcing_gain"},
+    "turbulence_intensity": {"ratio": "turbulence_intensity_ratio"},
+    "turbulence_length_scale": {"ratio": "turbulence_length_scale_ratio"},
+    "wind_shear": {"m": "wind_shear_m"},
+    "drag_coefficient": {"C_D": "drag_coefficient_C_D"},
+    "tether_stiffness": {"EA": "tether_stiffness_EA"},
+    "added_mass": {"C_a": "added_mass_C_a"},
+    "tension_time_offset": {"offset": "tension_time_offset_s"},
+    "position_noise": {"sigma": "position_noise_sigma_m"},
+}
+
+
+def effects_from_settings(settings: dict[str, dict[str, float]]) -> Effects:
+    """Effects from ``{effect id: {page parameter: value}}``."""
+    kw = {}
+    for eid, params in settings.items():
+        fields = _FIELDS.get(eid)
+        if fields is None:
+            raise KeyError(f"unknown effect {eid!r}; known: {', '.join(_FIELDS)}")
+        for name, value in params.items():
+            if name not in fields:
+                raise KeyError(f"effect {eid!r} has no parameter {name!r}: {', '.join(fields)}")
+            kw[fields[name]] = float(value)
+    return Effects(**kw)
+
+
+@dataclass(frozen=True)
+class Nuisance:
+    """Standard deviations of the configured conditions' sampling errors.
+
+    The conditions a validation configures from a recording are estimates: under the
+    baseline page, m fitted from 3, 5 and 10 m over 30 minutes scatters by about 0.03 and
+    U10 by about 3 % (diagnosis-notes.md); both scale as 1/sqrt(duration). Each ensemble
+    member draws its conditions from these (the same draw for the same seed).
+    """
+
+    U_ref_rel: float
+    m: float
+    I_rel: float
+
+    @classmethod
+    def for_duration(cls, seconds: float) -> Nuisance:
+        k = math.sqrt(1800.0 / max(seconds, 60.0))
+        return cls(U_ref_rel=0.03 * k, m=0.03 * k, I_rel=0.05 * k)
+
+
+def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, Nuisance]:
+    """The baseline configuration and flight shape a recording implies."""
+    if a.wind is None:
+        raise FlightFormatError(
+            f"{a.path}: no anemometer data: the simulation cannot be configured from it"
+        )
+    if not a.segments:
+        raise FlightFormatError(f"{a.path}: no segment of constant tether length to simulate")
+    m = a.wind.shear_exponent if a.wind.shear_exponent is not None else 0.11
+    wind = WindParams(
+        U_ref=a.wind.u10_mps,
+        I=a.wind.intensity,
+        m=max(m, 0.0),
+        direction_deg=a.wind.direction_deg if a.wind.direction_deg is not None else 0.0,
+    )
+    flight = read_flight(a.path, topics=["/events"])
+    aero = flight.aerostat
+    aerostat = AerostatParams()
+    if aero is not None:
+        aerostat = replace(
+            aerostat,
+            D=aero.diameter_m,
+            V=aero.volume_m3,
+            F_L=aero.net_lift_n,
+            r_Tz=aero.extra.get("confluence_from_cg_m", aerostat.r_Tz),
+            r_Bz=aero.extra.get("buoyancy_and_pressure_centre_from_cg_m", aerostat.r_Bz),
+        )
+    site = flight.site
+    if site is not None:
+        aerostat = replace(aerostat, r_Az=site.antenna_to_cg_m)
+    cfg = SimConfig(aerostat=aerostat, wind=wind)
+    lengths = tuple(s.tether_length_m for s in a.segments)
+    durations = tuple(round(s.duration_s, 1) for s in a.segments)
+    spec = FlightSpec(
+        lengths_m=lengths, segment_s=durations, name="ensemble member", truth_rate_hz=0.0
+    )
+    total = float(sum(durations))
+    return cfg, spec, Nuisance.for_duration(total)
+
+
+def _member_config(cfg: SimConfig, nuisance: Nuisance | None, seed: int) -> SimConfig:
+    """The member's conditions: the configured ones plus its nuisance draw (fixed by seed)."""
+    if nuisance is None:
+        return cfg
+    g = np.random.default_rng(np.random.SeedSequence([seed, 424242]))
+    dU, dm, dI = g.standard_normal(3)
+    w = cfg.wind
+    wind = replace(
+        w,
+        U_ref=max(w.U_ref * (1 + nuisance.U_ref_rel * dU), 0.1),
+        m=max(w.m + nuisance.m * dm, 0.0),
+        I=max(w.I * (1 + nuisance.I_rel * dI), 0.0),
+    )
+    return replace(cfg, wind=wind)
+
+
+def simulate_summaries(
+    cfg: SimConfig,
+    spec: FlightSpec,
+    settings: dict[str, dict[str, float]],
+    seed: int,
+    nuisance: Nuisance | None,
+    summary_cfg: SummaryConfig,
+    baseline_shear: bool = True,
+) -> pd.Series:
+    """One ensemble member: simulate, write the flight file, read back its summaries."""
+    member = _member_config(cfg, nuisance, seed)
+    eff = effects_from_settings(settings)
+    if baseline_shear and eff.wind_shear_m is not None:
+        # wind_shear's m is relative to the member's configured exponent
+        eff = replace(eff, wind_shear_m=max(eff.wind_shear_m + member.wind.m - cfg.wind.m, 0.0))
+    member = replace(member, effects=eff)
+    flight = simulate_flight(member, spec, seed)
+    fd, name = tempfile.mkstemp(suffix=".mcap", prefix="datas-ens-")
+    os.close(fd)
+    try:
+        write_flight(name, flight, truth=False)
+        s = flight_summaries(read_flight(name), summary_cfg)
+    finally:
+        Path(name).unlink(missing_ok=True)
+    return pd.Series(s["value"].to_numpy(), index=s["key"].to_numpy())
+
+
+class SimSummarySource:
+    """A :class:`datas.diagnose.engine.SummarySource` backed by the simulator.
+
+    ``executor`` runs the members (a process pool by default, ``workers`` wide); the
+    results do not depend on which runs them.
+    """
+
+    def __init__(
+        self,
+        cfg: SimConfig,
+        spec: FlightSpec,
+        nuisance: Nuisance | None,
+        summary_cfg: SummaryConfig | None = None,
+        workers: int = 2,
+        executor: Executor | None = None,
+        on_member: Callable[[], None] | None = None,
+    ) -> None:
+        self.cfg, self.spec, self.nuisance = cfg, spec, nuisance
+        self.summary_cfg = summary_cfg or SummaryConfig()
+        self._own = executor is None and workers > 1
+        self.executor = executor or (ProcessPoolExecutor(workers) if workers > 1 else None)
+        self.on_member = on_member
+        self.members = 0
+
+    def close(self) -> None:
+        if self._own and self.executor is not None:
+            self.executor.shutdown()
+
+    def __enter__(self) -> SimSummarySource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def summaries(
+        self, settings: dict[str, dict[str, float]], seeds: Sequence[int]
+    ) -> list[pd.Series]:
+        args = [(self.cfg, self.spec, settings, s, self.nuisance, self.summary_cfg) for s in seeds]
+        out: list[pd.Series] = []
+        if self.executor is None:
+            for a in args:
+                out.append(simulate_summaries(*a))
+                self._tick()
+            return out
+        futures = [self.executor.submit(simulate_summaries, *a) for a in args]
+        for f in futures:
+            out.append(f.result())
+            self._tick()
+        return out
+
+    def _tick(self) -> None:
+        self.members += 1
+        if self.on_member is not None:
+            self.on_member()
+
+    @staticmethod
+    def segment_of(key: str) -> float:
+        return float(key.split("/", 1)[0].removesuffix("m"))

@@ -132,7 +132,68 @@ def _step_analyze(ctx: DemoContext) -> None:
     )
 
 
-STEPS = (_step_check, _step_read, _step_analyze)
+def _step_validate(ctx: DemoContext) -> None:
+    from datas.diagnose.run import validate_flight
+
+    rows, info = validate_flight(ctx.flight_path, seeds=6, workers=2)
+    off = [r for r in rows if r.z is not None and abs(r.z) > 3]
+    lines = [
+        "## 4. Validation against the baseline simulation",
+        "",
+        f"The baseline model configured from the recording ({info['conditions']}), "
+        f"{info['seeds']} simulated flights: {len(off)} of {len(rows)} statistics lie "
+        "beyond |z| = 3.",
+        "",
+        "| L (m) | statistic | recorded | ensemble | spread | z |",
+        "|---:|---|---:|---:|---:|---:|",
+    ]
+    for r in sorted(off, key=lambda r: -abs(r.z or 0))[:12]:
+        lines.append(
+            f"| {r.segment_m:g} | {r.statistic} | {r.recorded:.3g} | {r.mean:.3g} | "
+            f"{r.sd:.2g} | {r.z:+.1f} |"
+        )
+    ctx.sections.append("\n".join(lines))
+    worst = ", ".join(
+        f"{r.statistic} at {r.segment_m:g} m (z {r.z:+.1f})"
+        for r in sorted(off, key=lambda r: -abs(r.z or 0))[:3]
+    )
+    ctx.console.print(
+        f"[bold]validate[/]: {len(off)}/{len(rows)} statistics beyond |z| = 3"
+        + (f": {worst}" if worst else "")
+    )
+
+
+def _step_diagnose(ctx: DemoContext) -> None:
+    from datas.diagnose.report import result_json, write_diagnosis_report
+    from datas.diagnose.run import DiagnoseOptions, diagnose_flight
+
+    def progress(msg: str, frac: float) -> None:
+        ctx.console.print(f"  diagnose {100 * frac:3.0f}%: {msg}", highlight=False)
+
+    res, info = diagnose_flight(
+        ctx.flight_path, DiagnoseOptions(seeds=8, signature_seeds=4), progress
+    )
+    files = write_diagnosis_report(res, ctx.out_dir / "diagnosis", info)
+    doc = result_json(res, info)
+    lines = [
+        "## 5. Diagnosis",
+        "",
+        f"**{res.verdict}** ({res.simulations} simulated flights, {info['wall_time_s']:.0f} s).",
+        "",
+        doc["explanation"],
+        "",
+        f"Full report: [{files['html'].relative_to(ctx.out_dir)}]"
+        f"({files['html'].relative_to(ctx.out_dir)})",
+    ]
+    ctx.sections.append("\n".join(lines))
+    chosen = ", ".join(f"{c['effect']} {c['params']}" for c in doc["chosen"]) or "nothing"
+    ctx.console.print(
+        f"[bold]diagnose[/]: {res.verdict}; chosen: {chosen}; loss "
+        f"{res.fit['before']:.0f} -> {res.fit['after']:.0f}"
+    )
+
+
+STEPS = (_step_check, _step_read, _step_analyze, _step_validate, _step_diagnose)
 
 
 def run_demo(out_dir: Path = Path("out/demo"), fixture: Path | None = None) -> int:

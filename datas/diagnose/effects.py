@@ -73,7 +73,7 @@ EFFECTS: dict[str, EffectSpec] = {
             "variance",
             0.36,
             (0.0, 9.0),
-            secondary={"L_w": 15.0},
+            secondary={"L_w": 20.0},
             physics="vertical gusts w' at the aerostat, which the cup anemometers do not "
             "record: they heave the aerostat and load the tether in spikes",
         ),

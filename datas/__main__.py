@@ -1,4 +1,5 @@
-from datas.cli import main
 import sys
+
+from datas.cli import main
 
 sys.exit(main())

@@ -213,7 +213,7 @@ def _add_analyze(sub: argparse._SubParsersAction) -> None:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from datas.demo import run_demo
 
-    return run_demo(out_dir=args.out, fixture=args.fixture)
+    return run_demo(out_dir=args.out, fixture=args.fixture, quick=args.quick)
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> None:
@@ -226,6 +226,7 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
         "--out", type=Path, default=Path("out/demo"), help="report folder (default out/demo)"
     )
     p.add_argument("--fixture", type=Path, default=None, help="another flight file to use")
+    p.add_argument("--quick", action="store_true", help="small ensembles (a CI-sized run)")
     p.set_defaults(handler=_cmd_demo)
 
 
@@ -251,10 +252,27 @@ def _add_diagnose(sub: argparse._SubParsersAction) -> None:
     add_diagnose(sub)
 
 
+def _add_recorder(sub: argparse._SubParsersAction) -> None:
+    from datas.recorder.cli import add_acquire, add_event, add_replay
+
+    add_acquire(sub)
+    add_replay(sub)
+    add_event(sub)
+
+
+def _add_sim(sub: argparse._SubParsersAction) -> None:
+    from datas.sim.cli import add_modes, add_sim
+
+    add_sim(sub)
+    add_modes(sub)
+
+
 _COMMANDS = (
     _add_demo,
+    _add_recorder,
     _add_check,
     _add_analyze,
+    _add_sim,
     _add_diagnose,
     _add_dgps,
     _add_view,

@@ -40,6 +40,7 @@ class DemoContext:
     out_dir: Path
     console: Console
     sections: list[str] = field(default_factory=list)
+    quick: bool = False  # small ensembles (CI)
 
 
 def _step_check(ctx: DemoContext) -> None:
@@ -135,7 +136,7 @@ def _step_analyze(ctx: DemoContext) -> None:
 def _step_validate(ctx: DemoContext) -> None:
     from datas.diagnose.run import validate_flight
 
-    rows, info = validate_flight(ctx.flight_path, seeds=6, workers=2)
+    rows, info = validate_flight(ctx.flight_path, seeds=4 if ctx.quick else 6, workers=2)
     off = [r for r in rows if r.z is not None and abs(r.z) > 3]
     lines = [
         "## 4. Validation against the baseline simulation",
@@ -196,12 +197,14 @@ def _step_diagnose(ctx: DemoContext) -> None:
 STEPS = (_step_check, _step_read, _step_analyze, _step_validate, _step_diagnose)
 
 
-def run_demo(out_dir: Path = Path("out/demo"), fixture: Path | None = None) -> int:
+def run_demo(
+    out_dir: Path = Path("out/demo"), fixture: Path | None = None, quick: bool = False
+) -> int:
     """Run every demo step on the bundled fixture (or ``fixture``) and write the report."""
     console = Console(highlight=False)
     path = fixture if fixture is not None else bundled_fixture()
     out_dir.mkdir(parents=True, exist_ok=True)
-    ctx = DemoContext(flight_path=path, out_dir=out_dir, console=console)
+    ctx = DemoContext(flight_path=path, out_dir=out_dir, console=console, quick=quick)
     console.print(f"datas demo on [bold]{path}[/] -> {out_dir}/")
     for step in STEPS:
         step(ctx)

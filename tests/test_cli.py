@@ -12,13 +12,13 @@ import pytest
 from tests.flight.test_flight_file import write_contract_flight
 
 
-def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+def run(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "datas", *args],
         capture_output=True,
         text=True,
         cwd=cwd,
-        timeout=120,
+        timeout=timeout,
     )
 
 
@@ -62,7 +62,21 @@ def test_bad_usage_exits_2():
 
 
 def test_every_subcommand_has_help():
-    for cmd in ("demo", "check", "recover"):
+    for cmd in (
+        "demo",
+        "check",
+        "analyze",
+        "sim",
+        "modes",
+        "validate",
+        "diagnose",
+        "view",
+        "dgps",
+        "acquire",
+        "replay",
+        "event",
+        "recover",
+    ):
         r = run(cmd, "--help")
         assert r.returncode == 0 and "usage: datas" in r.stdout
 
@@ -81,7 +95,8 @@ def test_truncated_file_fails_check_and_recover_fixes_it(tmp_path):
 
 
 def test_demo_runs_on_the_bundled_flight(tmp_path):
-    r = run("demo", "--out", str(tmp_path / "demo"))
+    r = run("demo", "--quick", "--out", str(tmp_path / "demo"), timeout=900)
     assert r.returncode == 0, r.stderr
     report = (tmp_path / "demo" / "report.md").read_text()
     assert "contract ok" in report and "tether_length" in report
+    assert "## 5. Diagnosis" in report and "vertical gusts" in report

@@ -95,7 +95,7 @@ def add_diagnose(sub: argparse._SubParsersAction) -> None:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     if args.paper:
-        from datas.sim.validate_paper import run_validate_paper
+        from datas.sim.cli import run_validate_paper
 
         return run_validate_paper(
             seeds=args.seeds,

@@ -1,1 +1,59 @@
-"""datas.recorder."""
+"""datas.recorder: the acquisition daemon (AIAA 2005-7390's DATAS, Section II.B).
+
+One reader thread per device (:mod:`~datas.recorder.reader`), one writer thread owning the
+flight file (:mod:`~datas.recorder.writer`), a bounded queue between them that never drops
+silently (:mod:`~datas.recorder.items`), GNSS readings stamped with the receivers' GPST and
+everything else with the host clock disciplined to GPST (:mod:`datas.clock`). Configured by a
+``FIELD.toml`` (:mod:`~datas.recorder.config`), tested by replaying fixture streams
+(:mod:`~datas.recorder.replay`). Command-line handlers in :mod:`~datas.recorder.cli`.
+
+The names below are imported on first use, so that ``datas --help`` (which imports
+:mod:`datas.recorder.cli`) stays quick.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "DEVICE_TYPES": "config",
+    "DeviceConfig": "config",
+    "FlightSettings": "config",
+    "OutputConfig": "config",
+    "RecorderConfig": "config",
+    "RecorderConfigError": "config",
+    "RecorderSettings": "config",
+    "dump_config": "config",
+    "load_config": "config",
+    "parse_config": "config",
+    "Recorder": "daemon",
+    "RecorderResult": "daemon",
+    "RecorderStatus": "daemon",
+    "LineAdapter": "devices",
+    "LineParser": "devices",
+    "NovatelAdapter": "devices",
+    "make_adapter": "devices",
+    "OperatorEvent": "events",
+    "make_event": "events",
+    "send_event": "events",
+    "DeviceReader": "reader",
+    "DeviceSnapshot": "reader",
+    "ReplayResult": "replay",
+    "compare": "replay",
+    "replay_config": "replay",
+    "TimeSource": "timesource",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'datas.recorder' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"datas.recorder.{module}"), name)
+
+
+def __dir__() -> list[str]:
+    return __all__

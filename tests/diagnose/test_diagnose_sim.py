@@ -32,9 +32,25 @@ def test_a_baseline_flight_is_consistent(tmp_path):
 def test_hidden_vertical_gusts_are_named(tmp_path):
     path = _flight(tmp_path, "gusts", Effects(vertical_gusts_sigma_w=1.0), 32)
     out = tmp_path / "diag"
-    r = subprocess.run([sys.executable, "-m", "datas", "diagnose", str(path), "--quick",
-                        "--seeds", "6", "--out", str(out), "--json", str(tmp_path / "d.json")],
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "datas",
+            "diagnose",
+            str(path),
+            "--quick",
+            "--seeds",
+            "6",
+            "--out",
+            str(out),
+            "--json",
+            str(tmp_path / "d.json"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     doc = json.loads((tmp_path / "d.json").read_text())
     assert doc["verdict"] == "mismatch"

@@ -114,7 +114,7 @@ def test_replaying_the_fixture_gives_the_same_rows_as_the_file(tmp_path):
     assert st.shown == st.accepted == len(readings)
     rows, _, timelines = rrd_rows(out)
     assert timelines == {paths.TIMELINE}
-    assert rows[paths.TENSION] == len(flight.topics["/loadcell/tension"]) == 1350
+    assert rows[paths.TENSION] == len(flight.topics["/loadcell/tension"]) > 1000
     assert rows[paths.AEROSTAT] == rows[paths.TETHER] == len(flight.topics["/dgps/rover_enu"])
     assert rows[paths.wind_speed(10.0)] == len(flight.topics["/wind/10m/speed"])
     assert rows[paths.EVENTS] == len(flight.topics["/events"])

@@ -1,0 +1,504 @@
+"""Fixture streams: what each device sent, byte for byte, and when each read arrived.
+
+A fixture is a folder::
+
+    fixture.toml        what is in it (below)
+    <device>.bin        the device's bytes as read, concatenated
+    <device>.csv        one row per read: ``arrival_ns,length`` (header line first); the
+                        arrival of the read (host time of its last byte) in integer ns from
+                        the fixture's start, non-decreasing; ``length`` bytes of the .bin, in
+                        order (the lengths add up to the .bin's size)
+
+``fixture.toml``::
+
+    format = "datas-fixture-1"
+    name = "gnss-demo"
+    description = "..."
+    arrival_origin_gpst_ns = 1_415_116_813_000_000_000   # optional truth: GPST of arrival 0
+
+    [flight]     name, date, notes                       (the datas.flight record)
+    [site]       base_lat_deg, base_lon_deg, ...         (the datas.site record)
+    [aerostat]   optional                                (the datas.aerostat record)
+    [clock]      optional ClockConfig keys for the recorder (reference_path = "base")
+
+    [[events]]   operator events during the stream: at_s (from the start), kind, value, text
+
+    [devices.base]
+    kind = "serial"                 # how a replay serves it: "serial" (a pty) or "tcp"
+    stream = "base.bin"             # default <name>.bin
+    chunks = "base.csv"             # default <name>.csv
+    default_response = "<OK\\r\\n[COM1]"   # the reply to a command not listed below
+    responses = { "LOG COM1 FOO" = "<ERROR:Invalid Message\\r\\n[COM1]" }  # "" = no reply
+    # any other key is a recorder device key (datas.recorder.config.DeviceConfig):
+    type = "novatel"
+    baud = 115200
+    nominal_period_s = 1.0
+    commands = ["LOG COM1 BESTPOSB ONTIME 1", "LOG COM1 RANGEB ONTIME 1"]
+
+The ``/raw/<device>`` topics of a flight file are a fixture too (:func:`fixture_from_flight`):
+the bytes are the messages' data, the arrivals their ``publish_time`` (host wall clock), the
+devices' type, kind and commands come from the ``datas.recorder`` metadata record the
+recorder writes.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import math
+import tomllib
+from collections.abc import Iterator
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from datas.errors import ConfigError, DatasError
+from datas.flight import PAPER_AEROSTAT, AerostatInfo, Site
+
+__all__ = [
+    "FORMAT",
+    "Fixture",
+    "FixtureDevice",
+    "FixtureEvent",
+    "fixture_from_flight",
+    "load_fixture",
+    "save_fixture",
+]
+
+FORMAT = "datas-fixture-1"
+_DEVICE_KEYS = ("kind", "stream", "chunks", "responses", "default_response")
+_KINDS = ("serial", "tcp")
+DEFAULT_RESPONSE = "<OK\r\n[COM1]"
+
+
+@dataclass(frozen=True)
+class FixtureDevice:
+    """One device's recorded stream.
+
+    Attributes
+    ----------
+    name : str
+        Device name.
+    kind : str
+        ``"serial"`` (served on a pty) or ``"tcp"`` (served on a local socket).
+    data : bytes
+        The bytes, as read.
+    arrival_ns : ndarray of int64
+        Arrival of each read, ns from the fixture's start.
+    lengths : ndarray of int64
+        Bytes of each read.
+    commands : tuple of str
+        The start-up commands the recorder sends.
+    responses : tuple of (str, str)
+        Reply to particular commands (``""``: none).
+    default_response : str
+        Reply to any other command.
+    recorder : dict
+        Recorder device keys (``type``, ``baud``, ``nominal_period_s``...).
+    """
+
+    name: str
+    kind: str
+    data: bytes = field(repr=False)
+    arrival_ns: np.ndarray = field(repr=False)
+    lengths: np.ndarray = field(repr=False)
+    commands: tuple[str, ...] = ()
+    responses: tuple[tuple[str, str], ...] = ()
+    default_response: str = DEFAULT_RESPONSE
+    recorder: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        a = np.asarray(self.arrival_ns, dtype=np.int64)
+        n = np.asarray(self.lengths, dtype=np.int64)
+        object.__setattr__(self, "arrival_ns", a)
+        object.__setattr__(self, "lengths", n)
+        where = f"fixture device {self.name}"
+        if self.kind not in _KINDS:
+            raise ConfigError(f"{where}: kind must be serial or tcp, got {self.kind!r}")
+        if a.shape != n.shape or a.ndim != 1:
+            raise ConfigError(f"{where}: {len(a)} arrivals for {len(n)} lengths")
+        if len(n) and (n.min() <= 0 or a.min() < 0 or np.any(np.diff(a) < 0)):
+            raise ConfigError(f"{where}: lengths must be > 0 and arrivals >= 0 and non-decreasing")
+        if int(n.sum()) != len(self.data):
+            raise ConfigError(
+                f"{where}: the chunk lengths add up to {int(n.sum())} bytes, the stream has "
+                f"{len(self.data)}"
+            )
+
+    @property
+    def type(self) -> str:
+        """The recorder's device type (``"novatel"`` unless the fixture says otherwise)."""
+        return str(self.recorder.get("type", "novatel"))
+
+    @property
+    def baud(self) -> int:
+        return int(self.recorder.get("baud", 115200))
+
+    @property
+    def starts(self) -> np.ndarray:
+        """Stream offset of each read's first byte."""
+        return np.concatenate([[0], np.cumsum(self.lengths)[:-1]]).astype(np.int64)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.arrival_ns[-1]) / 1e9 if len(self.arrival_ns) else 0.0
+
+    def chunks(self) -> Iterator[tuple[int, int, bytes]]:
+        """``(arrival_ns, stream offset, bytes)`` of each read."""
+        pos = 0
+        for t, n in zip(self.arrival_ns.tolist(), self.lengths.tolist(), strict=True):
+            yield t, pos, self.data[pos : pos + n]
+            pos += n
+
+    def reply_to(self, command: str) -> bytes:
+        """The device's reply to `command` (``b""``: none)."""
+        key = command.strip()
+        for cmd, reply in self.responses:
+            if cmd.strip().upper() == key.upper():
+                return reply.encode("latin-1")
+        return self.default_response.encode("latin-1")
+
+    def arrival_of(self, offset: int) -> int:
+        """Arrival (ns from the start) of the read holding stream byte `offset`."""
+        ends = np.cumsum(self.lengths)
+        k = int(np.searchsorted(ends, offset, side="right"))
+        return int(self.arrival_ns[min(k, len(ends) - 1)])
+
+
+@dataclass(frozen=True)
+class FixtureEvent:
+    """An operator event during the stream, ``at_s`` seconds from the start."""
+
+    at_s: float
+    kind: str
+    value: float | None = None
+    text: str = ""
+
+
+@dataclass(frozen=True)
+class Fixture:
+    """A recorded stream per device and the flight's metadata.
+
+    Attributes
+    ----------
+    name, description : str
+    devices : tuple of FixtureDevice
+    flight : dict
+        ``name``, ``date``, ``notes``.
+    site : Site
+    aerostat : AerostatInfo
+    clock : dict
+        ClockConfig keys for the recorder.
+    events : tuple of FixtureEvent
+    arrival_origin_gpst_ns : int or None
+        Truth, when the fixture was generated: the GPST of arrival 0.
+    path : Path or None
+        Where it was read from.
+    """
+
+    name: str
+    description: str
+    devices: tuple[FixtureDevice, ...]
+    flight: dict[str, str]
+    site: Site
+    aerostat: AerostatInfo = PAPER_AEROSTAT
+    clock: dict[str, Any] = field(default_factory=dict)
+    events: tuple[FixtureEvent, ...] = ()
+    arrival_origin_gpst_ns: int | None = None
+    path: Path | None = field(default=None, compare=False)
+
+    def device(self, name: str) -> FixtureDevice:
+        for d in self.devices:
+            if d.name == name:
+                return d
+        raise ConfigError(f"fixture {self.name}: no device {name!r}")
+
+    @property
+    def duration_s(self) -> float:
+        return max((d.duration_s for d in self.devices), default=0.0)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _read_chunks(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read: {e.strerror}") from None
+    lines = text.splitlines()
+    if not lines or lines[0].strip().replace(" ", "") != "arrival_ns,length":
+        raise ConfigError(f"{path}: must start with the header line 'arrival_ns,length'")
+    if len(lines) == 1:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    try:
+        arr = np.loadtxt(io.StringIO("\n".join(lines[1:])), delimiter=",", dtype=np.int64, ndmin=2)
+    except ValueError as e:
+        raise ConfigError(f"{path}: rows must be two integers arrival_ns,length ({e})") from None
+    if arr.shape[1] != 2:
+        raise ConfigError(f"{path}: rows must be two integers arrival_ns,length")
+    return arr[:, 0].copy(), arr[:, 1].copy()
+
+
+def load_fixture(path: str | Path) -> Fixture:
+    """Read a fixture folder, or the ``/raw/*`` topics of a flight file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A folder holding ``fixture.toml``, or an ``.mcap`` flight file.
+
+    Returns
+    -------
+    Fixture
+
+    Raises
+    ------
+    ConfigError
+        A missing or malformed part (one line naming it).
+    """
+    p = Path(path)
+    if p.is_file() and p.suffix == ".mcap":
+        return fixture_from_flight(p)
+    toml_path = p / "fixture.toml" if p.is_dir() else p
+    if not toml_path.is_file():
+        raise ConfigError(f"{p}: not a fixture (no fixture.toml) nor a flight file")
+    try:
+        doc = tomllib.loads(toml_path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise ConfigError(f"{toml_path}: cannot read: {e}") from None
+    folder = toml_path.parent
+    if doc.get("format") != FORMAT:
+        raise ConfigError(f"{toml_path}: format must be {FORMAT!r}, got {doc.get('format')!r}")
+    site_t = doc.get("site")
+    if not isinstance(site_t, dict):
+        raise ConfigError(f"{toml_path}: the [site] table is required")
+    try:
+        site = Site(**{k: float(v) for k, v in site_t.items()})
+        aer_t = doc.get("aerostat")
+        if aer_t:
+            main = {f.name for f in fields(AerostatInfo)} - {"extra"}
+            aerostat = AerostatInfo(
+                **{k: float(v) for k, v in aer_t.items() if k in main},
+                extra={k: float(v) for k, v in aer_t.items() if k not in main},
+            )
+        else:
+            aerostat = PAPER_AEROSTAT
+    except (TypeError, ValueError, DatasError) as e:
+        raise ConfigError(f"{toml_path}: bad [site] or [aerostat]: {e}") from None
+    devices = []
+    for name, t in (doc.get("devices") or {}).items():
+        if not isinstance(t, dict):
+            raise ConfigError(f"{toml_path}: devices.{name} must be a table")
+        stream = folder / str(t.get("stream", f"{name}.bin"))
+        try:
+            data = stream.read_bytes()
+        except OSError as e:
+            raise ConfigError(f"{stream}: cannot read: {e.strerror}") from None
+        arrival, lengths = _read_chunks(folder / str(t.get("chunks", f"{name}.csv")))
+        responses = t.get("responses", {})
+        if not isinstance(responses, dict) or not all(
+            isinstance(v, str) for v in responses.values()
+        ):
+            raise ConfigError(f"{toml_path}: devices.{name}.responses must map commands to text")
+        recorder = {k: v for k, v in t.items() if k not in _DEVICE_KEYS}
+        commands = recorder.get("commands", [])
+        devices.append(
+            FixtureDevice(
+                name=name,
+                kind=str(t.get("kind", "serial")),
+                data=data,
+                arrival_ns=arrival,
+                lengths=lengths,
+                commands=tuple(str(c) for c in commands),
+                responses=tuple((str(k), v) for k, v in responses.items()),
+                default_response=str(t.get("default_response", DEFAULT_RESPONSE)),
+                recorder=recorder,
+            )
+        )
+    if not devices:
+        raise ConfigError(f"{toml_path}: no [devices.NAME] table")
+    events = []
+    for i, e in enumerate(doc.get("events", [])):
+        try:
+            events.append(
+                FixtureEvent(
+                    float(e["at_s"]),
+                    str(e["kind"]),
+                    None if e.get("value") is None else float(e["value"]),
+                    str(e.get("text", "")),
+                )
+            )
+        except (KeyError, TypeError, ValueError):
+            raise ConfigError(f"{toml_path}: events[{i}] needs at_s and kind") from None
+    flight = {k: str(v) for k, v in (doc.get("flight") or {}).items()}
+    origin = doc.get("arrival_origin_gpst_ns")
+    return Fixture(
+        name=str(doc.get("name", folder.name)),
+        description=str(doc.get("description", "")),
+        devices=tuple(devices),
+        flight=flight,
+        site=site,
+        aerostat=aerostat,
+        clock=dict(doc.get("clock") or {}),
+        events=tuple(events),
+        arrival_origin_gpst_ns=None if origin is None else int(origin),
+        path=folder,
+    )
+
+
+def fixture_from_flight(path: str | Path) -> Fixture:
+    """A fixture from the ``/raw/<device>`` topics of a flight file.
+
+    Raises
+    ------
+    ConfigError
+        The file has no ``/raw/*`` topic.
+    """
+    from datas.flight import iter_raw_messages
+    from datas.flight.reader import _ReadState
+
+    p = Path(path)
+    st = _ReadState()
+    chunks: dict[str, list[tuple[int, bytes]]] = {}
+    events: list[tuple[int, dict[str, Any]]] = []
+    for m in iter_raw_messages(p, None, st):
+        if m.topic.startswith("/raw/"):
+            data = base64.b64decode(json.loads(m.data)["data_b64"])
+            chunks.setdefault(m.topic[5:], []).append((m.publish_time, data))
+        elif m.topic == "/events":
+            events.append((m.publish_time, json.loads(m.data)))
+    if not chunks:
+        raise ConfigError(f"{p}: no /raw/<device> topic to replay")
+    origin = min(t for c in chunks.values() for t, _ in c)
+    meta = st.metadata.get("datas.recorder", {})
+    devices = []
+    for name, c in chunks.items():
+        c.sort(key=lambda x: x[0])
+        kind = meta.get(f"{name}.kind", "serial")
+        recorder: dict[str, Any] = {"type": meta.get(f"{name}.type", "novatel")}
+        if f"{name}.baud" in meta:
+            recorder["baud"] = int(meta[f"{name}.baud"])
+        if f"{name}.nominal_period_s" in meta:
+            recorder["nominal_period_s"] = float(meta[f"{name}.nominal_period_s"])
+        for key in ("topic", "clock_path"):
+            if meta.get(f"{name}.{key}"):
+                recorder[key] = meta[f"{name}.{key}"]
+        cmds = [x for x in meta.get(f"{name}.commands", "").split("\n") if x]
+        recorder["commands"] = cmds
+        devices.append(
+            FixtureDevice(
+                name=name,
+                kind=kind if kind in _KINDS else "serial",
+                data=b"".join(d for _, d in c),
+                arrival_ns=np.array([t - origin for t, _ in c], dtype=np.int64),
+                lengths=np.array([len(d) for _, d in c], dtype=np.int64),
+                commands=tuple(cmds),
+                recorder=recorder,
+            )
+        )
+    md = st.metadata
+    site = Site.from_record(md["datas.site"], str(p)) if "datas.site" in md else Site(0.0, 0.0, 0.0)
+    aer = (
+        AerostatInfo.from_record(md["datas.aerostat"], str(p))
+        if "datas.aerostat" in md
+        else PAPER_AEROSTAT
+    )
+    clock: dict[str, Any] = {}
+    if meta.get("clock_reference"):
+        clock["reference_path"] = meta["clock_reference"]
+    flight = dict(md.get("datas.flight", {"name": p.stem, "date": "", "notes": ""}))
+    flight.pop("source", None)
+    evs = tuple(
+        FixtureEvent(
+            max(0.0, (t - origin) / 1e9),
+            str(e.get("kind", "note")),
+            None
+            if e.get("value") is None or not math.isfinite(float(e["value"]))
+            else float(e["value"]),
+            str(e.get("text", "")),
+        )
+        for t, e in events
+    )
+    return Fixture(
+        name=p.stem,
+        description=f"the /raw topics of {p.name}",
+        devices=tuple(devices),
+        flight=flight,
+        site=site,
+        aerostat=aer,
+        clock=clock,
+        events=evs,
+        path=p,
+    )
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _toml(v: Any) -> str:
+    from datas.recorder.config import toml_value  # the recorder's TOML writer
+
+    return toml_value(v)
+
+
+def save_fixture(fixture: Fixture, folder: str | Path) -> Path:
+    """Write a fixture folder (``fixture.toml``, ``<device>.bin``, ``<device>.csv``).
+
+    Returns
+    -------
+    Path
+        The ``fixture.toml`` written.
+    """
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = [
+        f"format = {_toml(FORMAT)}",
+        f"name = {_toml(fixture.name)}",
+        f"description = {_toml(fixture.description)}",
+    ]
+    if fixture.arrival_origin_gpst_ns is not None:
+        lines.append(f"arrival_origin_gpst_ns = {fixture.arrival_origin_gpst_ns}")
+    lines += ["", "[flight]"] + [f"{k} = {_toml(v)}" for k, v in fixture.flight.items()]
+    lines += ["", "[site]"] + [
+        f"{f.name} = {_toml(float(getattr(fixture.site, f.name)))}"
+        for f in fields(Site)
+        if getattr(fixture.site, f.name) is not None
+    ]
+    if fixture.aerostat != PAPER_AEROSTAT:
+        rec = fixture.aerostat.to_record()
+        lines += ["", "[aerostat]"] + [f"{k} = {float(v)!r}" for k, v in rec.items()]
+    if fixture.clock:
+        lines += ["", "[clock]"] + [f"{k} = {_toml(v)}" for k, v in fixture.clock.items()]
+    for e in fixture.events:
+        lines += ["", "[[events]]", f"at_s = {e.at_s!r}", f"kind = {_toml(e.kind)}"]
+        if e.value is not None:
+            lines.append(f"value = {e.value!r}")
+        if e.text:
+            lines.append(f"text = {_toml(e.text)}")
+    for d in fixture.devices:
+        (out / f"{d.name}.bin").write_bytes(d.data)
+        rows = "\n".join(
+            f"{t},{n}" for t, n in zip(d.arrival_ns.tolist(), d.lengths.tolist(), strict=True)
+        )
+        (out / f"{d.name}.csv").write_text("arrival_ns,length\n" + rows + ("\n" if rows else ""))
+        lines += [
+            "",
+            f"[devices.{d.name}]",
+            f"kind = {_toml(d.kind)}",
+            f"stream = {_toml(d.name + '.bin')}",
+            f"chunks = {_toml(d.name + '.csv')}",
+            f"default_response = {_toml(d.default_response)}",
+        ]
+        rec = dict(d.recorder)
+        rec.setdefault("commands", list(d.commands))
+        for k, v in rec.items():
+            lines.append(f"{k} = {_toml(list(v) if isinstance(v, tuple) else v)}")
+        if d.responses:
+            lines.append(f"responses = {_toml(dict(d.responses))}")
+    path = out / "fixture.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path

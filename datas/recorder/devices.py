@@ -1,0 +1,400 @@
+"""Parser adapters: what the reader thread needs of each device type, from its pure parser.
+
+A reader thread feeds the bytes it reads to its device's adapter and gets back *decoded
+items*, each with ``offset``, the stream position of its first byte (for stamping it with the
+arrival of that byte):
+
+* :class:`GnssFix` - a position log, stamped with the receiver's own GPST;
+* :class:`GnssLog` - any other receiver log (RANGE, ephemerides): not decoded into the flight
+  file (its bytes are on ``/raw/<device>``), but its arrival teaches the clock;
+* :class:`HostReading` - a reading of a host-stamped instrument (load cell, anemometer), to be
+  stamped by the disciplined host clock;
+* :class:`Reply` - a reply to a start-up command (``<OK``, ``<ERROR:...``).
+
+Adapters are pure like the parsers they wrap (no thread, no clock). Two device types exist:
+``novatel`` (:class:`NovatelAdapter`, on :class:`datas.drivers.novatel.NovatelParser`) and
+``line`` (:class:`LineAdapter`, the example hook for host-stamped instruments: one reading per
+text line, the first number in it scaled into one payload field). The next instruments add
+their parser in ``datas/drivers/`` and an adapter here, keyed in :func:`make_adapter`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Any, Protocol, TypeAlias
+
+from datas.drivers.novatel import NovatelMessage, NovatelParser, NovatelPosition, NovatelResponse
+from datas.errors import ConfigError
+from datas.gpstime import week_tow_to_gpst_ns
+from datas.recorder.config import DeviceConfig
+
+__all__ = [
+    "DeviceAdapter",
+    "Decoded",
+    "GnssFix",
+    "GnssLog",
+    "HostReading",
+    "LineAdapter",
+    "LineParser",
+    "NovatelAdapter",
+    "Reply",
+    "TextLine",
+    "VALID_TIME_STATUS",
+    "make_adapter",
+]
+
+#: NovAtel time statuses whose GPST is good enough to discipline the clock (FINE or better).
+VALID_TIME_STATUS = frozenset({"FINE", "FINEBACKUPSTEERING", "FINESTEERING", "SATTIME"})
+
+
+@dataclass(frozen=True, slots=True)
+class GnssFix:
+    """A position, stamped with the receiver's GPST.
+
+    Attributes
+    ----------
+    offset : int
+        Stream position of its first byte.
+    gpst_ns : int
+        GPST of the solution (header week and time of week), ns.
+    time_valid : bool
+        The header's time status is FINE or better (:data:`VALID_TIME_STATUS`).
+    payload : dict
+        The ``datas.GnssPosition`` payload (receiver's ``gps_week``, ``tow_s``).
+    summary : str
+        Short text for the status screen.
+    """
+
+    offset: int
+    gpst_ns: int
+    time_valid: bool
+    payload: dict[str, Any] = field(repr=False)
+    summary: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class GnssLog:
+    """Another receiver log: its arrival teaches the clock; its bytes are on ``/raw``.
+
+    Attributes
+    ----------
+    offset : int
+        Stream position of its first byte.
+    gpst_ns : int
+        GPST of its header, ns.
+    time_valid : bool
+        As in :class:`GnssFix`.
+    name : str
+        Log name (``"RANGE"``).
+    """
+
+    offset: int
+    gpst_ns: int
+    time_valid: bool
+    name: str
+
+
+@dataclass(frozen=True, slots=True)
+class HostReading:
+    """A reading of a host-stamped instrument.
+
+    Attributes
+    ----------
+    offset : int
+        Stream position of its first byte.
+    payload : dict
+        The message payload, without ``gps_week``/``tow_s`` (the writer fills them).
+    summary : str
+        Short text for the status screen.
+    """
+
+    offset: int
+    payload: dict[str, Any] = field(repr=False)
+    summary: str = ""
+
+
+@dataclass(frozen=True, slots=True)
+class Reply:
+    """A reply to a command.
+
+    Attributes
+    ----------
+    offset : int
+        Stream position of its first byte.
+    ok : bool
+        ``<OK``.
+    text : str
+        The reply (``"OK"``, ``"ERROR:Invalid Message. Field = BESTGPSB"``).
+    """
+
+    offset: int
+    ok: bool
+    text: str
+
+
+Decoded: TypeAlias = GnssFix | GnssLog | HostReading | Reply
+
+
+class DeviceAdapter(Protocol):
+    """What a reader thread needs of a device type."""
+
+    #: Whether the device answers each start-up command (then replies are checked).
+    checks_replies: bool
+
+    def feed(self, data: bytes) -> list[Decoded]:
+        """Decoded items completed by `data`, in stream order."""
+        ...
+
+    def flush(self) -> list[Decoded]:
+        """End of stream (link lost): items still held; counts frames cut off."""
+        ...
+
+    @property
+    def messages(self) -> int:
+        """Readings decoded (replies excluded)."""
+        ...
+
+    @property
+    def bad_frames(self) -> int:
+        """Frames that failed (CRC, framing, cut off by the end of the stream)."""
+        ...
+
+
+# --------------------------------------------------------------------------- NovAtel
+
+
+class NovatelAdapter:
+    """A NovAtel receiver (:class:`~datas.drivers.novatel.NovatelParser`).
+
+    Parameters
+    ----------
+    parser : NovatelParser, optional
+        A new one by default.
+    """
+
+    checks_replies = True
+
+    def __init__(self, parser: NovatelParser | None = None) -> None:
+        self._parser = parser or NovatelParser()
+        self._messages = 0
+
+    @property
+    def parser(self) -> NovatelParser:
+        return self._parser
+
+    def feed(self, data: bytes) -> list[Decoded]:
+        return self._convert(self._parser.feed(data))
+
+    def flush(self) -> list[Decoded]:
+        return self._convert(self._parser.flush())
+
+    @property
+    def messages(self) -> int:
+        return self._messages
+
+    @property
+    def bad_frames(self) -> int:
+        s = self._parser.stats
+        return s.bad_frames + s.truncated_frames
+
+    @property
+    def truncated_frames(self) -> int:
+        return self._parser.stats.truncated_frames
+
+    def _convert(self, readings: list[Any]) -> list[Decoded]:
+        out: list[Decoded] = []
+        for r in readings:
+            if isinstance(r, NovatelPosition):
+                self._messages += 1
+                out.append(
+                    GnssFix(
+                        r.offset,
+                        week_tow_to_gpst_ns(r.gps_week, r.tow_s),
+                        r.time_status in VALID_TIME_STATUS,
+                        r.to_gnss_position(),
+                        f"{r.lat_deg:.6f} {r.lon_deg:.6f} {r.height_m:.1f} m {r.position_type}",
+                    )
+                )
+            elif isinstance(r, NovatelMessage):
+                self._messages += 1
+                if r.gps_week > 0:
+                    out.append(
+                        GnssLog(
+                            r.offset,
+                            week_tow_to_gpst_ns(r.gps_week, r.tow_s),
+                            r.time_status in VALID_TIME_STATUS,
+                            r.message,
+                        )
+                    )
+            elif isinstance(r, NovatelResponse) and r.kind == "response":
+                out.append(Reply(r.offset, r.ok, r.text))
+        return out
+
+
+# --------------------------------------------------------------------------- text lines
+
+
+@dataclass(frozen=True, slots=True)
+class TextLine:
+    """One line of a text stream: its first byte's stream position and its text (no EOL)."""
+
+    offset: int
+    text: str
+
+
+class LineParser:
+    """Split a byte stream into text lines (LF, CR LF or CR ends a line). Pure.
+
+    Parameters
+    ----------
+    max_line : int
+        A longer run without a line end is cut and counted in :attr:`overlong`.
+
+    Examples
+    --------
+    >>> p = LineParser()
+    >>> p.feed(b"+0160.5\\r\\n+01"), p.feed(b"61.0\\r\\n")
+    ([TextLine(offset=0, text='+0160.5')], [TextLine(offset=9, text='+0161.0')])
+    """
+
+    def __init__(self, max_line: int = 1024) -> None:
+        self._buf = bytearray()
+        self._start = 0  # stream offset of _buf[0]
+        self._max = int(max_line)
+        self._skip_lf = False
+        self.overlong = 0
+
+    def feed(self, data: bytes) -> list[TextLine]:
+        out: list[TextLine] = []
+        for b in bytes(data):
+            if self._skip_lf:
+                self._skip_lf = False
+                if b == 0x0A:
+                    self._start += 1
+                    continue
+            if b in (0x0A, 0x0D):
+                self._emit(out)
+                self._start += 1  # the line end itself
+                self._skip_lf = b == 0x0D
+                continue
+            self._buf.append(b)
+            if len(self._buf) >= self._max:
+                self.overlong += 1
+                self._emit(out)
+        return out
+
+    def flush(self) -> list[TextLine]:
+        out: list[TextLine] = []
+        self._emit(out)
+        return out
+
+    def _emit(self, out: list[TextLine]) -> None:
+        if self._buf:
+            text = self._buf.decode("ascii", errors="replace").strip()
+            if text:
+                out.append(TextLine(self._start, text))
+        self._start += len(self._buf)
+        self._buf.clear()
+
+
+_NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+class LineAdapter:
+    """A host-stamped instrument sending one reading per line (the example parser hook).
+
+    The first number in each line becomes ``payload[value_field] = scale * number + offset``;
+    ``raw_field`` (if given) keeps the line as sent; ``constants`` are added. A line with no
+    number counts as a bad frame.
+
+    Parameters
+    ----------
+    value_field : str
+        Payload field of the value (``"tension_n"``).
+    scale, offset : float
+        Linear calibration.
+    raw_field : str, optional
+        Payload field of the line's text (``"raw"``).
+    constants : mapping, optional
+        Fixed fields (``{"height_m": 10.0}``).
+
+    Examples
+    --------
+    >>> a = LineAdapter("tension_n", scale=4.5, raw_field="raw")
+    >>> [r.payload for r in a.feed(b"+036.0 LB\\r\\n")]
+    [{'tension_n': 162.0, 'raw': '+036.0 LB'}]
+    """
+
+    checks_replies = False
+
+    def __init__(
+        self,
+        value_field: str,
+        *,
+        scale: float = 1.0,
+        offset: float = 0.0,
+        raw_field: str | None = None,
+        constants: dict[str, Any] | None = None,
+    ) -> None:
+        self._lines = LineParser()
+        self._field = value_field
+        self._scale = float(scale)
+        self._offset = float(offset)
+        self._raw = raw_field
+        self._constants = dict(constants or {})
+        self._messages = 0
+        self._bad = 0
+
+    def feed(self, data: bytes) -> list[Decoded]:
+        return self._convert(self._lines.feed(data))
+
+    def flush(self) -> list[Decoded]:
+        return self._convert(self._lines.flush())
+
+    @property
+    def messages(self) -> int:
+        return self._messages
+
+    @property
+    def bad_frames(self) -> int:
+        return self._bad + self._lines.overlong
+
+    def _convert(self, lines: list[TextLine]) -> list[Decoded]:
+        out: list[Decoded] = []
+        for ln in lines:
+            m = _NUMBER.search(ln.text)
+            if m is None:
+                self._bad += 1
+                continue
+            value = self._scale * float(m.group()) + self._offset
+            payload: dict[str, Any] = dict(self._constants)
+            payload[self._field] = value
+            if self._raw:
+                payload[self._raw] = ln.text
+            self._messages += 1
+            out.append(HostReading(ln.offset, payload, f"{value:.6g}"))
+        return out
+
+
+def make_adapter(cfg: DeviceConfig) -> DeviceAdapter:
+    """A new adapter for a device (one per connection: a reconnection restarts the stream).
+
+    Raises
+    ------
+    ConfigError
+        Unknown device type.
+    """
+    if cfg.type == "novatel":
+        return NovatelAdapter()
+    if cfg.type == "line":
+        if not cfg.value_field:
+            raise ConfigError(f"devices.{cfg.name}.value_field: is required for a line device")
+        return LineAdapter(
+            cfg.value_field,
+            scale=cfg.scale,
+            offset=cfg.offset,
+            raw_field=cfg.raw_field,
+            constants=dict(cfg.constants),
+        )
+    raise ConfigError(f"devices.{cfg.name}.type: unknown device type {cfg.type!r}")

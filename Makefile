@@ -8,7 +8,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: all venv browser demo test bench lint format clean
+.PHONY: all venv browser demo test bench blind lint format clean
 
 all: test
 
@@ -39,6 +39,10 @@ test: $(STAMP) browser
 
 bench: $(STAMP)
 	$(BIN)/python -m bench
+
+# The blind harness of the diagnosis (about an hour; not part of make test).
+blind: $(STAMP)
+	$(BIN)/python -m bench.blind --out out/blind
 
 lint: $(STAMP)
 	$(BIN)/ruff check datas tests bench fixtures

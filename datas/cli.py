@@ -267,6 +267,12 @@ def _add_sim(sub: argparse._SubParsersAction) -> None:
     add_modes(sub)
 
 
+def _add_batch(sub: argparse._SubParsersAction) -> None:
+    from datas.batch import add_batch
+
+    add_batch(sub)
+
+
 _COMMANDS = (
     _add_demo,
     _add_recorder,
@@ -274,6 +280,7 @@ _COMMANDS = (
     _add_analyze,
     _add_sim,
     _add_diagnose,
+    _add_batch,
     _add_dgps,
     _add_view,
     _add_recover,

@@ -136,7 +136,7 @@ def _step_analyze(ctx: DemoContext) -> None:
 def _step_validate(ctx: DemoContext) -> None:
     from datas.diagnose.run import validate_flight
 
-    rows, info = validate_flight(ctx.flight_path, seeds=4 if ctx.quick else 6, workers=2)
+    rows, info = validate_flight(ctx.flight_path, seeds=3 if ctx.quick else 6, workers=2)
     off = [r for r in rows if r.z is not None and abs(r.z) > 3]
     lines = [
         "## 4. Validation against the baseline simulation",

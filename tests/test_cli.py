@@ -70,6 +70,7 @@ def test_every_subcommand_has_help():
         "modes",
         "validate",
         "diagnose",
+        "batch",
         "view",
         "dgps",
         "acquire",
@@ -100,3 +101,12 @@ def test_demo_runs_on_the_bundled_flight(tmp_path):
     report = (tmp_path / "demo" / "report.md").read_text()
     assert "contract ok" in report and "tether_length" in report
     assert "## 5. Diagnosis" in report and "vertical gusts" in report
+    # the diagnosis named the hidden effect (vertical gusts, sigma_w 0.8 m/s) without being told
+    doc = json.loads((tmp_path / "demo" / "diagnosis" / "diagnosis.json").read_text())
+    assert {"verdict", "mismatches", "candidates", "chosen", "fit", "explanation"} <= set(doc)
+    assert doc["verdict"] == "mismatch"
+    assert doc["candidates"][0]["effect"] == "vertical_gusts"
+    assert [c["effect"] for c in doc["chosen"]] == ["vertical_gusts"]
+    assert 0.5 < doc["chosen"][0]["params"]["sigma_w"] < 1.1
+    assert doc["fit"]["heldout_after"] < doc["fit"]["heldout_before"]
+    assert (tmp_path / "demo" / "diagnosis" / "mismatch_before.png").exists()

@@ -37,7 +37,9 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
 
     if args.flight is None and not args.paper:
         raise ConfigError("give a flight file, or --paper for the paper's Table 4")
-    opt = DiagnoseOptions(seeds=args.seeds, workers=args.workers, quick=args.quick)
+    opt = DiagnoseOptions(
+        seeds=args.seeds, workers=args.workers, quick=args.quick, cluster=args.cluster
+    )
     with _progress_bar() as bar:
         task = bar.add_task("diagnosis", total=1.0)
 
@@ -90,7 +92,18 @@ def add_diagnose(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=int, default=12, help="ensemble size (default 12)")
     p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     p.add_argument("--quick", action="store_true", help="small ensembles, for CI-sized runs")
+    _add_cluster(p)
     p.set_defaults(handler=_cmd_diagnose)
+
+
+def _add_cluster(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--cluster",
+        metavar="URL",
+        default=None,
+        help="run the ensembles on a Dask scheduler (tcp://HOST:PORT) or a local "
+        "cluster (local:N); default local processes, or $DATAS_DASK_SCHEDULER",
+    )
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -158,4 +171,5 @@ def add_validate(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     p.add_argument("--out", type=Path, help="with --paper: folder for the table and JSON")
     p.add_argument("--json", metavar="FILE", help="write the JSON ('-' for stdout)")
+    _add_cluster(p)
     p.set_defaults(handler=_cmd_validate)

@@ -72,6 +72,9 @@ class DiagnoseOptions:
     signature_seeds: int = 6
     workers: int = 2
     quick: bool = False
+    #: where the members run: None (local processes, or $DATAS_DASK_SCHEDULER),
+    #: "tcp://HOST:PORT" (a Dask scheduler) or "local:N" (see datas.ensemble)
+    cluster: str | None = None
 
     def __post_init__(self) -> None:
         if self.seeds < 3:
@@ -107,7 +110,7 @@ def diagnose_flight(
     a = analyze(p)
     cfg, spec, nuisance = configure_from_recording(a)
     recorded = _recorded_summaries(p)
-    with SimSummarySource(cfg, spec, nuisance, workers=opt.workers) as source:
+    with SimSummarySource(cfg, spec, nuisance, workers=opt.workers, cluster=opt.cluster) as source:
         res = run_diagnosis(
             recorded, source, opt.engine(), progress, baselines={"wind_shear": cfg.wind.m}
         )
@@ -158,7 +161,9 @@ def diagnose_paper(
     # the paper's flight was about 30 minutes: its conditions carry that sampling error
     nuisance = Nuisance.for_duration(1800.0)
     keys = list(case.recorded.index)
-    with _PaperSource(keys, cfg, spec, nuisance, workers=opt.workers) as source:
+    with _PaperSource(
+        keys, cfg, spec, nuisance, workers=opt.workers, cluster=opt.cluster
+    ) as source:
         res = run_diagnosis(
             case.recorded,
             source,
@@ -218,17 +223,22 @@ def validate_flight(
     seeds: int = 8,
     workers: int = 2,
     progress: Progress | None = None,
+    cluster: str | None = None,
 ) -> tuple[list[ValidationRow], dict[str, Any]]:
-    """Every `datas analyze` statistic of the recording against a baseline ensemble."""
-    from concurrent.futures import ProcessPoolExecutor
+    """Every `datas analyze` statistic of the recording against a baseline ensemble.
+
+    The members run on :func:`datas.ensemble.make_executor` (``workers`` local processes,
+    or the Dask cluster ``cluster``).
+    """
+    from datas.ensemble import make_executor, resolve_cluster
 
     p = Path(path)
     a = analyze(p)
     cfg, spec, nuisance = configure_from_recording(a)
     say = progress or (lambda m, f: None)
     results = []
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as ex:
+    if workers > 1 or resolve_cluster(cluster) is not None:
+        with make_executor(workers, cluster) as ex:
             futs = [
                 ex.submit(_member_analysis, cfg, spec, 2000 + i, nuisance) for i in range(seeds)
             ]

@@ -15,7 +15,8 @@ import math
 import os
 import tempfile
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
+from contextlib import ExitStack
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -176,8 +177,10 @@ def simulate_summaries(
 class SimSummarySource:
     """A :class:`datas.diagnose.engine.SummarySource` backed by the simulator.
 
-    ``executor`` runs the members (a process pool by default, ``workers`` wide); the
-    results do not depend on which runs them.
+    ``executor`` runs the members; without one, :func:`datas.ensemble.make_executor`
+    makes one from ``workers`` and ``cluster`` (a process pool ``workers`` wide by default,
+    a Dask cluster for ``cluster``) and closes it with the source. The results do not
+    depend on which runs them.
     """
 
     def __init__(
@@ -189,17 +192,21 @@ class SimSummarySource:
         workers: int = 2,
         executor: Executor | None = None,
         on_member: Callable[[], None] | None = None,
+        cluster: str | None = None,
     ) -> None:
+        from datas.ensemble import make_executor, resolve_cluster
+
         self.cfg, self.spec, self.nuisance = cfg, spec, nuisance
         self.summary_cfg = summary_cfg or SummaryConfig()
-        self._own = executor is None and workers > 1
-        self.executor = executor or (ProcessPoolExecutor(workers) if workers > 1 else None)
+        self._stack = ExitStack()
+        if executor is None and (workers > 1 or resolve_cluster(cluster) is not None):
+            executor = self._stack.enter_context(make_executor(workers, cluster))
+        self.executor = executor
         self.on_member = on_member
         self.members = 0
 
     def close(self) -> None:
-        if self._own and self.executor is not None:
-            self.executor.shutdown()
+        self._stack.close()
 
     def __enter__(self) -> SimSummarySource:
         return self

@@ -102,7 +102,8 @@ def detect_segments(
         if t1 - t0 >= min_duration_s:
             sel = (t >= t0) & (t <= t1)
             length = float(np.median(track.distance_m[sel])) - confluence_m
-            out.append(Segment(round(2 * length) / 2, float(t0), float(t1), "detected"))
+            if length > 0.5:  # a CG nearer the winch than the confluence point is no flight
+                out.append(Segment(round(2 * length) / 2, float(t0), float(t1), "detected"))
         i = j + 1
     return out
 

@@ -49,7 +49,8 @@ HARD = ("tension_time_offset", "vertical_gusts")  # hard to see: no variance / u
 
 
 def draw_cases(rng: np.random.Generator, n: int) -> list[dict[str, dict[str, float]]]:
-    """At least 3 `none`, every effect once, two two-effect cases, the rest random."""
+    """At least 3 `none`, every effect once, two two-effect cases, the rest random (for n >= 16;
+    a smaller n takes a random subset of those)."""
     ids = list(SIZES)
     cases: list[list[str]] = [[] for _ in range(3)] + [[e] for e in ids]
     cases += [["vertical_gusts", "lateral_forcing"], ["tension_time_offset", "drag_coefficient"]]
@@ -57,7 +58,7 @@ def draw_cases(rng: np.random.Generator, n: int) -> list[dict[str, dict[str, flo
         cases.append([str(rng.choice(ids))])
     order = rng.permutation(len(cases))
     out = []
-    for k in order[: max(n, len(cases))]:
+    for k in order[:n]:  # fewer than the full set: a random subset of it
         settings = {}
         for eid in cases[k]:
             (lo, hi), secondary = SIZES[eid]

@@ -28,6 +28,7 @@ from datas.errors import FlightFormatError
 from datas.flight import read_flight
 from datas.postproc.analysis import FlightAnalysis
 from datas.sim.config import AerostatParams, Effects, SimConfig, WindParams
+from datas.sim.effect_names import effects_from_page_params
 from datas.sim.output import FlightSpec, simulate_flight, write_flight
 
 __all__ = [
@@ -38,37 +39,10 @@ __all__ = [
     "simulate_summaries",
 ]
 
-#: Page parameter names -> Effects fields (baseline-model.md's last table).
-_FIELDS: dict[str, dict[str, str]] = {
-    "vertical_gusts": {"sigma_w": "vertical_gusts_sigma_w", "L_w": "vertical_gusts_L_w"},
-    "wind_direction_meander": {
-        "sigma_theta": "wind_direction_meander_sigma_theta_deg",
-        "tau": "wind_direction_meander_tau_s",
-    },
-    "lateral_forcing": {"gain": "lateral_forcing_gain"},
-    "turbulence_intensity": {"ratio": "turbulence_intensity_ratio"},
-    "turbulence_length_scale": {"ratio": "turbulence_length_scale_ratio"},
-    "wind_shear": {"m": "wind_shear_m"},
-    "drag_coefficient": {"C_D": "drag_coefficient_C_D"},
-    "tether_stiffness": {"EA": "tether_stiffness_EA"},
-    "added_mass": {"C_a": "added_mass_C_a"},
-    "tension_time_offset": {"offset": "tension_time_offset_s"},
-    "position_noise": {"sigma": "position_noise_sigma_m"},
-}
-
 
 def effects_from_settings(settings: dict[str, dict[str, float]]) -> Effects:
-    """Effects from ``{effect id: {page parameter: value}}``."""
-    kw = {}
-    for eid, params in settings.items():
-        fields = _FIELDS.get(eid)
-        if fields is None:
-            raise KeyError(f"unknown effect {eid!r}; known: {', '.join(_FIELDS)}")
-        for name, value in params.items():
-            if name not in fields:
-                raise KeyError(f"effect {eid!r} has no parameter {name!r}: {', '.join(fields)}")
-            kw[fields[name]] = float(value)
-    return Effects(**kw)
+    """Effects from ``{effect id: {page parameter: value}}`` (the page's names and units)."""
+    return effects_from_page_params(settings)
 
 
 @dataclass(frozen=True)

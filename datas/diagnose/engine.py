@@ -98,6 +98,9 @@ class EngineConfig:
     refine_iterations: int = 2
     heldout_min_gain: float = 0.05
     min_relative_gain: float = 0.3
+    top_m: int = 6
+    top_clip: float = 8.0
+    top_factor: float = 1.5
     seed0: int = 1000
     effects: tuple[str, ...] = tuple(EFFECTS)
 
@@ -192,14 +195,27 @@ class _Stats:
         return float(np.nansum(h))
 
 
-def _null_losses(base: Ensemble, c: float) -> list[float]:
-    """Each member against the others: the loss a flight the baseline explains gets."""
-    out = []
+def _top_loss(z: np.ndarray, m: int, clip: float) -> float:
+    """Sum of the ``m`` largest z^2 (each capped at clip^2): a mismatch in a few statistics."""
+    a = np.sort(np.minimum(np.abs(z[np.isfinite(z)]), clip))[::-1][:m]
+    return float(np.sum(a * a))
+
+
+def _null_losses(
+    base: Ensemble, c: float, top_m: int, clip: float
+) -> tuple[list[float], list[float]]:
+    """Each member against the others: the losses a flight the baseline explains gets.
+
+    Returns the robust losses over all statistics and the top-``top_m`` losses.
+    """
+    out, top = [], []
     n = base.values.shape[0]
     for j in range(n):
         rest = Ensemble(base.settings, base.keys, np.delete(base.values, j, axis=0))
-        out.append(_Stats(rest, base.values[j], c).loss())
-    return out
+        st = _Stats(rest, base.values[j], c)
+        out.append(st.loss())
+        top.append(_top_loss(st.z(), top_m, clip))
+    return out, top
 
 
 def _parse_key(key: str) -> tuple[float, str, str, tuple[float, float] | None]:
@@ -268,10 +284,13 @@ def run_diagnosis(
     st = _Stats(base, r, cfg.huber_c)
     z0 = st.z()
     loss0 = st.loss()
-    null = _null_losses(base, cfg.huber_c)
-    # a flight the baseline explains scatters about the null's median; the factor is
-    # calibrated on sim-against-sim comparisons (bench/bench_diagnose.py)
+    null, null_top = _null_losses(base, cfg.huber_c, cfg.top_m, cfg.top_clip)
+    # A flight the baseline explains scatters about the null's median (the whole-flight
+    # test); a mismatch confined to a few statistics (a time offset moves only the lags)
+    # shows in the largest few z^2 instead, judged against the largest the null shows.
     threshold = cfg.null_factor * float(np.median(null))
+    top0 = _top_loss(z0, cfg.top_m, cfg.top_clip)
+    top_threshold = cfg.top_factor * max(null_top)
     flagged = np.abs(z0) > cfg.z_flag
     segments = np.array([source.segment_of(k) for k in keys])
     mismatches = []
@@ -282,7 +301,9 @@ def run_diagnosis(
         mismatches.append(
             Mismatch(seg, ch, stat, band, float(r[i]), float(st.mu[i]), float(z0[i]), keys[i])
         )
-    is_mismatch = loss0 > threshold and int(flagged.sum()) >= cfg.min_flagged
+    is_mismatch = (loss0 > threshold or top0 > top_threshold) and int(
+        flagged.sum()
+    ) >= cfg.min_flagged
     result = DiagnosisResult(
         verdict="mismatch" if is_mismatch else "consistent",
         loss=loss0,

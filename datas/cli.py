@@ -7,6 +7,7 @@ Exit status: 0 on success, 2 on bad usage (argparse), 1 on failure with one line
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 import traceback
@@ -15,9 +16,18 @@ from pathlib import Path
 
 from datas.errors import DatasError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "write_json"]
 
 Handler = Callable[[argparse.Namespace], int]
+
+
+def write_json(doc: object, dest: str) -> None:
+    """Write ``doc`` as indented JSON to the file ``dest``, or to stdout when it is ``-``."""
+    text = json.dumps(doc, indent=2, default=float)
+    if dest == "-":
+        print(text)
+    else:
+        Path(dest).write_text(text + "\n")
 
 
 def _fmt_s(x: float | None) -> str:
@@ -36,11 +46,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
     report = check_flight(args.flight)
     if args.json:
-        text = json.dumps(report.to_json(), indent=2)
-        if args.json == "-":
-            print(text)
-        else:
-            Path(args.json).write_text(text + "\n")
+        write_json(report.to_json(), args.json)
     out = Console(highlight=False, width=None if sys.stdout.isatty() else 140)
     if args.json != "-":
         table = Table(title=f"{report.path}", title_justify="left")
@@ -162,11 +168,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
             if len(analyses) == 1
             else {"flights": [a.to_json() for a in analyses]}
         )
-        text = json.dumps(doc, indent=2)
-        if args.json == "-":
-            print(text)
-        else:
-            Path(args.json).write_text(text + "\n")
+        write_json(doc, args.json)
+        if args.json != "-":
             print(f"wrote {args.json}")
         if not args.out:
             return 0
@@ -233,56 +236,33 @@ def _add_demo(sub: argparse._SubParsersAction) -> None:
 # -- main -------------------------------------------------------------------------------
 
 
-def _add_dgps(sub: argparse._SubParsersAction) -> None:
-    from datas.postproc.dgps_cli import add_dgps
-
-    add_dgps(sub)
-
-
-def _add_view(sub: argparse._SubParsersAction) -> None:
-    from datas.view.cli import add_view
-
-    add_view(sub)
-
-
-def _add_diagnose(sub: argparse._SubParsersAction) -> None:
-    from datas.diagnose.cli import add_diagnose, add_validate
-
-    add_validate(sub)
-    add_diagnose(sub)
+#: Subcommands registered by other packages, imported only when the parser is built:
+#: (module, its add_* functions) in the order they appear in ``datas --help``.
+_LAZY_COMMANDS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("datas.recorder.cli", ("add_acquire", "add_replay", "add_event")),
+    ("datas.sim.cli", ("add_sim", "add_modes")),
+    ("datas.diagnose.cli", ("add_validate", "add_diagnose")),
+    ("datas.batch", ("add_batch",)),
+    ("datas.postproc.dgps_cli", ("add_dgps",)),
+    ("datas.view.cli", ("add_view",)),
+)
 
 
-def _add_recorder(sub: argparse._SubParsersAction) -> None:
-    from datas.recorder.cli import add_acquire, add_event, add_replay
+def _lazy(module: str, names: tuple[str, ...]) -> Callable[[argparse._SubParsersAction], None]:
+    def add(sub: argparse._SubParsersAction) -> None:
+        mod = importlib.import_module(module)
+        for name in names:
+            getattr(mod, name)(sub)
 
-    add_acquire(sub)
-    add_replay(sub)
-    add_event(sub)
-
-
-def _add_sim(sub: argparse._SubParsersAction) -> None:
-    from datas.sim.cli import add_modes, add_sim
-
-    add_sim(sub)
-    add_modes(sub)
-
-
-def _add_batch(sub: argparse._SubParsersAction) -> None:
-    from datas.batch import add_batch
-
-    add_batch(sub)
+    return add
 
 
 _COMMANDS = (
     _add_demo,
-    _add_recorder,
+    _lazy(*_LAZY_COMMANDS[0]),
     _add_check,
     _add_analyze,
-    _add_sim,
-    _add_diagnose,
-    _add_batch,
-    _add_dgps,
-    _add_view,
+    *(_lazy(m, n) for m, n in _LAZY_COMMANDS[1:]),
     _add_recover,
 )
 

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from datas.cli import write_json
 from datas.errors import ConfigError
 
 __all__ = ["add_diagnose", "add_validate"]
@@ -54,11 +54,7 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
             default_out = args.flight.with_name(args.flight.stem + "-diagnosis")
     doc = result_json(res, ctx)
     if args.json:
-        text = json.dumps(doc, indent=2, default=float)
-        if args.json == "-":
-            print(text)
-        else:
-            Path(args.json).write_text(text + "\n")
+        write_json(doc, args.json)
     out = args.out or default_out
     files = write_diagnosis_report(res, out, ctx)
     if args.json != "-":
@@ -131,11 +127,9 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         )
     doc = {"flight": str(args.flight), **ctx, "rows": [r.__dict__ for r in rows]}
     if args.json:
-        text = json.dumps(doc, indent=2, default=float)
+        write_json(doc, args.json)
         if args.json == "-":
-            print(text)
             return 0
-        Path(args.json).write_text(text + "\n")
     print(
         f"{'L (m)':>6} {'statistic':<20} {'recorded':>10} {'ensemble':>10} {'spread':>9} {'z':>6}"
     )

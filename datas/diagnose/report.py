@@ -9,7 +9,6 @@ the spectra of recording, baseline and fitted model.
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 from collections.abc import Mapping
@@ -24,6 +23,7 @@ import numpy as np  # noqa: E402
 
 from datas.diagnose.effects import EFFECTS  # noqa: E402
 from datas.diagnose.engine import DiagnosisResult, _parse_key  # noqa: E402
+from datas.postproc.report import html_page, img_figure  # noqa: E402
 
 __all__ = ["result_json", "explanation", "write_diagnosis_report", "plot_mismatch_map"]
 
@@ -186,14 +186,6 @@ def plot_mismatch_map(z: Mapping[str, float], path: Path, title: str) -> Path:
     return path
 
 
-def _img(path: Path, caption: str) -> str:
-    data = base64.b64encode(path.read_bytes()).decode()
-    return (
-        f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
-        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
-    )
-
-
 def write_diagnosis_report(
     res: DiagnosisResult,
     out_dir: Path,
@@ -257,12 +249,8 @@ def write_diagnosis_report(
         f"<h1>Diagnosis: {html.escape(res.verdict)}</h1>",
         f"<p>{html.escape(doc['explanation'])}</p>",
     ]
-    body += [_img(p, cap) for p, cap in plots]
-    (out_dir / "report.html").write_text(
-        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>Diagnosis</title>'
-        "<style>body{font-family:system-ui,sans-serif;margin:2em;max-width:1200px}"
-        "img{max-width:100%}</style></head><body>" + "\n".join(body) + "</body></html>\n"
-    )
+    body += [img_figure(p, cap) for p, cap in plots]
+    (out_dir / "report.html").write_text(html_page(f"Diagnosis: {res.verdict}", body))
     files["html"] = out_dir / "report.html"
     for p, _ in plots:
         files[p.stem] = p

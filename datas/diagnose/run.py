@@ -9,7 +9,6 @@ on the phase-free summaries; :func:`diagnose_paper` does it on the paper's Table
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -25,7 +24,7 @@ from datas.diagnose.simsource import (
     Nuisance,
     SimSummarySource,
     configure_from_recording,
-    effects_from_settings,
+    member_flight,
 )
 from datas.diagnose.summaries import SummaryConfig, flight_summaries
 from datas.errors import ConfigError
@@ -33,7 +32,7 @@ from datas.flight import read_flight
 from datas.postproc import analyze
 from datas.postproc.analysis import analyze_flight
 from datas.sim.config import SimConfig, WindParams
-from datas.sim.output import FlightSpec, simulate_flight, write_flight
+from datas.sim.output import FlightSpec
 
 __all__ = [
     "DiagnoseOptions",
@@ -196,18 +195,7 @@ class ValidationRow:
 def _member_analysis(
     cfg: SimConfig, spec: FlightSpec, seed: int, nuisance: Nuisance | None
 ) -> dict[tuple[float, str], float]:
-    from datas.diagnose.simsource import _member_config
-
-    member = _member_config(cfg, nuisance, seed)
-    member = replace(member, effects=effects_from_settings({}))
-    flight = simulate_flight(member, spec, seed)
-    fd, name = tempfile.mkstemp(suffix=".mcap", prefix="datas-val-")
-    os.close(fd)
-    try:
-        write_flight(name, flight, truth=False)
-        a = analyze_flight(read_flight(name))
-    finally:
-        Path(name).unlink(missing_ok=True)
+    a = analyze_flight(member_flight(cfg, spec, {}, seed, nuisance))
     out = {}
     for s in a.segments:
         d = s.to_json()

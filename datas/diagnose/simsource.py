@@ -25,7 +25,7 @@ import pandas as pd
 
 from datas.diagnose.summaries import SummaryConfig, flight_summaries
 from datas.errors import FlightFormatError
-from datas.flight import read_flight
+from datas.flight import Flight, read_flight
 from datas.postproc.analysis import FlightAnalysis
 from datas.sim.config import AerostatParams, Effects, SimConfig, WindParams
 from datas.sim.effect_names import effects_from_page_params
@@ -37,6 +37,7 @@ __all__ = [
     "effects_from_settings",
     "SimSummarySource",
     "simulate_summaries",
+    "member_flight",
 ]
 
 
@@ -121,6 +122,32 @@ def _member_config(cfg: SimConfig, nuisance: Nuisance | None, seed: int) -> SimC
     return replace(cfg, wind=wind)
 
 
+def member_flight(
+    cfg: SimConfig,
+    spec: FlightSpec,
+    settings: dict[str, dict[str, float]],
+    seed: int,
+    nuisance: Nuisance | None,
+) -> Flight:
+    """One ensemble member as a recording: simulated, written to a flight file, read back.
+
+    Going through the file keeps the member's path through the analysis that of a
+    recorded flight. ``wind_shear``'s exponent is relative to the member's configured one.
+    """
+    member = _member_config(cfg, nuisance, seed)
+    eff = effects_from_settings(settings)
+    if eff.wind_shear_m is not None:
+        eff = replace(eff, wind_shear_m=max(eff.wind_shear_m + member.wind.m - cfg.wind.m, 0.0))
+    flight = simulate_flight(replace(member, effects=eff), spec, seed)
+    fd, name = tempfile.mkstemp(suffix=".mcap", prefix="datas-member-")
+    os.close(fd)
+    try:
+        write_flight(name, flight, truth=False)
+        return read_flight(name)
+    finally:
+        Path(name).unlink(missing_ok=True)
+
+
 def simulate_summaries(
     cfg: SimConfig,
     spec: FlightSpec,
@@ -128,23 +155,9 @@ def simulate_summaries(
     seed: int,
     nuisance: Nuisance | None,
     summary_cfg: SummaryConfig,
-    baseline_shear: bool = True,
 ) -> pd.Series:
-    """One ensemble member: simulate, write the flight file, read back its summaries."""
-    member = _member_config(cfg, nuisance, seed)
-    eff = effects_from_settings(settings)
-    if baseline_shear and eff.wind_shear_m is not None:
-        # wind_shear's m is relative to the member's configured exponent
-        eff = replace(eff, wind_shear_m=max(eff.wind_shear_m + member.wind.m - cfg.wind.m, 0.0))
-    member = replace(member, effects=eff)
-    flight = simulate_flight(member, spec, seed)
-    fd, name = tempfile.mkstemp(suffix=".mcap", prefix="datas-ens-")
-    os.close(fd)
-    try:
-        write_flight(name, flight, truth=False)
-        s = flight_summaries(read_flight(name), summary_cfg)
-    finally:
-        Path(name).unlink(missing_ok=True)
+    """One ensemble member's summary statistics (key -> value)."""
+    s = flight_summaries(member_flight(cfg, spec, settings, seed, nuisance), summary_cfg)
     return pd.Series(s["value"].to_numpy(), index=s["key"].to_numpy())
 
 

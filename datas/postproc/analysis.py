@@ -163,15 +163,8 @@ class FlightAnalysis:
         w = self.wind
         wind = None
         if w is not None:
-            wind = {
-                "u10_mps": w.u10_mps,
-                "sigma_u10_mps": w.sigma_u10_mps,
-                "intensity": w.intensity,
-                "direction_deg": w.direction_deg,
-                "sigma_direction_deg": w.sigma_direction_deg,
-                "shear_exponent": w.shear_exponent,
-                "mean_speed_by_height": {f"{h:g}": v for h, v in w.mean_speed_by_height.items()},
-            }
+            wind = w.to_json()
+            wind["mean_speed_by_height"] = {f"{h:g}": v for h, v in w.mean_speed_by_height.items()}
         return _clean(
             {
                 "flight": self.flight,
@@ -293,16 +286,7 @@ def _segment(
             skipped.append("tension: too few readings in the segment")
     else:
         skipped.append("no /loadcell/tension: no tension statistics or axial mode")
-    wind_json = None
-    if sw is not None:
-        wind_json = {
-            "u10_mps": sw.u10_mps,
-            "sigma_u10_mps": sw.sigma_u10_mps,
-            "intensity": sw.intensity,
-            "direction_deg": sw.direction_deg,
-            "sigma_direction_deg": sw.sigma_direction_deg,
-            "shear_exponent": sw.shear_exponent,
-        }
+    wind_json = None if sw is None else sw.to_json()
     return SegmentAnalysis(
         tether_length_m=seg.length_m,
         start_gpst_s=seg.start_s,

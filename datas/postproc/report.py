@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 from datas.postproc.analysis import FlightAnalysis  # noqa: E402
 from datas.postproc.wind import power_law  # noqa: E402
 
-__all__ = ["write_report", "write_multi_report", "PAPER_REFERENCES"]
+__all__ = ["write_report", "write_multi_report", "PAPER_REFERENCES", "html_page", "img_figure"]
 
 #: Reference values drawn on the plots (paper-data.toml).
 PAPER_REFERENCES = {
@@ -340,7 +340,8 @@ figure{display:inline-block;margin:0.5em}img{max-width:100%;border:1px solid #ee
 """
 
 
-def _html_page(title: str, parts: list[str]) -> str:
+def html_page(title: str, parts: list[str]) -> str:
+    """A self-contained HTML page (inline style, nothing fetched) around ``parts``."""
     return (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>"
@@ -349,7 +350,8 @@ def _html_page(title: str, parts: list[str]) -> str:
     )
 
 
-def _img(path: Path, caption: str) -> str:
+def img_figure(path: Path, caption: str) -> str:
+    """A PNG as an inline ``<figure>`` (a data URI), with its caption."""
     data = base64.b64encode(path.read_bytes()).decode()
     return (
         f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
@@ -427,12 +429,12 @@ def write_report(a: FlightAnalysis, out_dir: Path) -> dict[str, Path]:
             continue
         files[kind] = p
         md.append(f"![{caption}]({p.name})")
-        parts.append(_img(p, caption))
+        parts.append(img_figure(p, caption))
     mdp = out_dir / "report.md"
     mdp.write_text("\n".join(md) + "\n")
     files["md"] = mdp
     hp = out_dir / "report.html"
-    hp.write_text(_html_page(f"Analysis of {a.flight}", parts))
+    hp.write_text(html_page(f"Analysis of {a.flight}", parts))
     files["html"] = hp
     return files
 
@@ -462,9 +464,9 @@ def write_multi_report(analyses: Sequence[FlightAnalysis], out_dir: Path) -> dic
     for p, cap in ((p8, "C_D against Re (Fig. 8)"), (p10, "A* against U* (Fig. 10)")):
         if p is not None:
             md.append(f"![{cap}]({p.name})")
-            parts.append(_img(p, cap))
+            parts.append(img_figure(p, cap))
             files[p.stem] = p
     (out_dir / "report.md").write_text("\n".join(md) + "\n")
-    (out_dir / "report.html").write_text(_html_page("Across flights", parts))
+    (out_dir / "report.html").write_text(html_page("Across flights", parts))
     files["md"], files["html"] = out_dir / "report.md", out_dir / "report.html"
     return files

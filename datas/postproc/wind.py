@@ -62,6 +62,17 @@ class WindStats:
     mean_speed_by_height: dict[float, float]
     reference_height_m: float
 
+    def to_json(self) -> dict[str, object]:
+        """The wind keys of ``analysis.json`` (Table 1's columns and the shear exponent)."""
+        return {
+            "u10_mps": self.u10_mps,
+            "sigma_u10_mps": self.sigma_u10_mps,
+            "intensity": self.intensity,
+            "direction_deg": self.direction_deg,
+            "sigma_direction_deg": self.sigma_direction_deg,
+            "shear_exponent": self.shear_exponent,
+        }
+
 
 def wind_series(flight: Flight) -> list[WindSeries]:
     """Every anemometer of the flight with a speed topic, ascending in height."""

@@ -25,6 +25,7 @@ from datas.flight import PAPER_AEROSTAT, Flight, gpst_seconds, read_flight
 from datas.postproc.drag import (
     AerostatGeometry,
     air_kinematic_viscosity,
+    cross_velocity_sigma,
     drag_estimates,
     natural_frequency_hz,
 )
@@ -254,7 +255,19 @@ def _segment(
     nu = air_kinematic_viscosity(cfg.temperature_c, geom.rho)
     drag = None
     if U is not None and U > 0:
-        drag = drag_estimates(geom, horizontal, tr.up_m, U, sigma_u or 0.0, a_cg, nu)
+        fs_track = 1.0 / float(np.median(np.diff(tr.t_s)))
+        tu, yu_ = resample_uniform(tr.t_s, y, fs_track)
+        _, zu_ = resample_uniform(tr.t_s, z, fs_track)
+        drag = drag_estimates(
+            geom,
+            horizontal,
+            tr.up_m,
+            U,
+            sigma_u or 0.0,
+            a_cg,
+            nu,
+            sigma_cross_mps=cross_velocity_sigma(tu, yu_, zu_),
+        )
     alpha = float(np.mean(np.arctan2(horizontal, tr.up_m)))
     sigma_y = float(np.std(y, ddof=1))
     # spectra

@@ -10,7 +10,15 @@ Eq. 3 as the paper applies it reads two biases (analysis issue; baseline-model.m
 
 :func:`drag_estimates` gives eq. 3's figure as the paper's, and a corrected estimate
 that (1) moves the CG along the statically tilted body axis and (2) replaces U^2 by
-the mean square relative speed along the wind, U^2 + sigma_u^2 + sigma_v^2 / 2.
+the mean of |V_rel| V_rel along the wind to second order,
+U^2 + sigma_u^2 + (sigma_v^2 + sigma_ydot^2 + sigma_zdot^2) / 2: the turbulence and the
+aerostat's own cross-wind and vertical velocity, which :func:`cross_velocity_sigma`
+measures from the track (the along-wind velocity is left out: it follows the gusts, and
+its covariance with u' is not measured).
+
+Against simulated Flight 9 flights made with C_D = 0.56 (8 flights of 3 x 10 min), eq. 3
+gives 0.568 / 0.579 / 0.579 at 15 / 30 / 45 m and the corrected estimate 0.562 / 0.554 /
+0.551 (tests/postproc/test_known_truth.py).
 """
 
 from __future__ import annotations
@@ -28,6 +36,7 @@ __all__ = [
     "drag_estimates",
     "natural_frequency_hz",
     "body_tilt_rad",
+    "cross_velocity_sigma",
 ]
 
 G = 9.81  # m/s^2, as baseline-model.md
@@ -96,6 +105,30 @@ def body_tilt_rad(geom: AerostatGeometry, F_D: float) -> float:
     return float(np.arctan2(F_D * (geom.r_B - geom.r_T), geom.r_B * geom.F_B - geom.r_T * geom.F_L))
 
 
+def cross_velocity_sigma(
+    t_s: np.ndarray, y_m: np.ndarray, z_m: np.ndarray, cutoff_hz: float = 1.0
+) -> float:
+    """RMS of the aerostat's cross-wind and vertical velocity, sqrt(sigma_ydot^2 + sigma_zdot^2).
+
+    The positions are low-passed at ``cutoff_hz`` (4th-order Butterworth, both ways) before
+    differencing, so that the receiver's white position noise does not count as motion.
+    ``t_s`` must be uniform (see :func:`datas.postproc.spectra.resample_uniform`).
+    """
+    from scipy.signal import butter, sosfiltfilt
+
+    t = np.asarray(t_s, float)
+    if t.size < 32:
+        return 0.0
+    fs = 1.0 / float(np.median(np.diff(t)))
+    var = 0.0
+    for p in (y_m, z_m):
+        p = np.asarray(p, float)
+        if cutoff_hz < 0.5 * fs:
+            p = sosfiltfilt(butter(4, cutoff_hz, fs=fs, output="sos"), p)
+        var += float(np.var(np.gradient(p, t)))
+    return float(np.sqrt(var))
+
+
 @dataclass(frozen=True)
 class DragEstimate:
     """Eq. 2-3 for one segment: the paper's figure and the corrected one."""
@@ -106,7 +139,7 @@ class DragEstimate:
     tether_angle_corrected_rad: float  # from the CG moved along the tilted body axis
     body_tilt_rad: float
     drag_force_corrected_n: float
-    cd_corrected: float  # ... and U^2 + sigma_u^2 + sigma_v^2 / 2
+    cd_corrected: float  # ... and U^2 + sigma_u^2 + (sigma_v^2 + sigma_cross^2) / 2
     reynolds: float
     corrections: str
 
@@ -120,11 +153,14 @@ def drag_estimates(
     antenna_to_cg_m: float,
     nu: float,
     sigma_v_ratio: float = 0.78,
+    sigma_cross_mps: float = 0.0,
 ) -> DragEstimate:
     """Eqs. 2-3 from a segment's CG positions (horizontal distance and height from the winch).
 
     ``antenna_to_cg_m`` is the antenna's place on the body axis (negative below the CG);
     the positions given are the contract's (antenna less that offset taken vertical).
+    ``sigma_cross_mps`` is the aerostat's cross-wind and vertical velocity RMS
+    (:func:`cross_velocity_sigma`).
     """
     alpha = float(np.mean(np.arctan2(horizontal_m, up_m)))  # mean of instantaneous angles
     F_D = geom.F_L * np.tan(alpha)  # eq. 2
@@ -139,9 +175,9 @@ def drag_estimates(
         z = up_m + a * (np.cos(beta) - 1.0)
         alpha_c = float(np.mean(np.arctan2(h, z)))
     F_Dc = geom.F_L * np.tan(alpha_c)
-    # (2) the mean square relative speed along the wind: E[|V| V_x] ~ U^2 + su^2 + sv^2 / 2
+    # (2) E[|V_rel| V_rel,x] ~ U^2 + s_u^2 + (s_v^2 + s_ydot^2 + s_zdot^2) / 2 (second order)
     sigma_v = sigma_v_ratio * sigma_u
-    qc = 0.5 * geom.rho * (U**2 + sigma_u**2 + 0.5 * sigma_v**2) * geom.A
+    qc = 0.5 * geom.rho * (U**2 + sigma_u**2 + 0.5 * (sigma_v**2 + sigma_cross_mps**2)) * geom.A
     return DragEstimate(
         tether_angle_rad=alpha,
         drag_force_n=float(F_D),
@@ -153,7 +189,8 @@ def drag_estimates(
         reynolds=float(U * geom.D / nu),
         corrections=(
             "antenna moved along the statically tilted body axis "
-            f"(tilt {np.degrees(beta):.1f} deg); U^2 + sigma_u^2 + sigma_v^2/2 "
-            f"(sigma_v = {sigma_v_ratio} sigma_u) in place of U^2"
+            f"(tilt {np.degrees(beta):.1f} deg); U^2 + sigma_u^2 + (sigma_v^2 + sigma_cross^2)/2 "
+            f"(sigma_v = {sigma_v_ratio} sigma_u; aerostat cross-wind and vertical velocity "
+            f"sigma_cross = {sigma_cross_mps:.2f} m/s) in place of U^2"
         ),
     )

@@ -181,7 +181,7 @@ class Scene:
             return
         kw: dict[str, Any] = {} if colour is None else {"colors": [colour]}
         style: Any = (
-            rr.SeriesPoints(names=[name], markers=["diamond"], marker_sizes=[6.0], **kw)
+            rr.SeriesPoints(names=[name], markers=["diamond"], marker_sizes=[3.0], **kw)
             if points
             else rr.SeriesLines(names=[name], widths=[1.5], **kw)
         )
@@ -225,6 +225,7 @@ class Scene:
                     radii=[0.3],
                     colors=[(200, 200, 200, 255)],
                     labels=["base antenna"],
+                    show_labels=False,  # a few metres from the winch: the labels would overlap
                 ),
                 static=True,
             )
@@ -250,9 +251,15 @@ class Scene:
             te, tn = self.tower_en
             # the tower stands on the ground at the winch's level
             h = self.options.tower_height_m
+            at = ", ".join(f"{z:g}" for z in self.heights)
             rec.log(
                 paths.TOWER,
-                rr.LineStrips3D([[[te, tn, 0.0], [te, tn, h]]], radii=[0.08], colors=[_TOWER]),
+                rr.LineStrips3D(
+                    [[[te, tn, 0.0], [te, tn, h]]],
+                    radii=[0.08],
+                    colors=[_TOWER],
+                    labels=[f"tower, anemometers at {at} m" if at else "tower"],
+                ),
                 static=True,
             )
             if self.heights:
@@ -263,6 +270,7 @@ class Scene:
                         radii=[0.35],
                         colors=[_ANEMOMETER],
                         labels=[f"{z:g} m" for z in self.heights],
+                        show_labels=False,  # a metre or two apart: the tower's label says them
                     ),
                     static=True,
                 )
@@ -574,7 +582,9 @@ class Scene:
             if keep:
                 self._style(
                     paths.SIM_CG,
-                    rr.Points3D.from_fields(radii=[0.25], colors=[_SIM], labels=["sim CG"]),
+                    rr.Points3D.from_fields(
+                        radii=[0.25], colors=[_SIM], labels=["sim CG"], show_labels=False
+                    ),  # inside the sphere: its label would hide it
                 )
                 self._send(
                     paths.SIM_CG, np.asarray(keep, np.int64), rr.Points3D.columns(positions=pts)

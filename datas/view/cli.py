@@ -55,6 +55,10 @@ def _cmd_view(args: argparse.Namespace) -> int:
     )
     for note in summary.notes:
         print(f"  note: {note}")
+    from datas.flight import field_problems, read_flight
+
+    for problem in field_problems(read_flight(args.flight)):  # shown as they are: say so
+        print(f"  note: {problem.describe()}")
     if serving and rec is not None:
         print(f"connect a viewer with: rerun --connect {summary.url}   (Ctrl-C stops)")
         sys.stdout.flush()

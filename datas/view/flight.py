@@ -24,11 +24,11 @@ from datas.postproc.positions import AerostatTrack, aerostat_track
 from datas.postproc.segments import Segment, flight_segments, segments_from_events
 from datas.postproc.wind import WindSeries, WindStats, wind_series, wind_stats
 from datas.view._scene import RecordingLike, Scene
-from datas.view.blueprint import flight_blueprint
+from datas.view.blueprint import flight_blueprint, scene_eye
 from datas.view.options import ViewOptions, ViewTarget
 from datas.view.target import close_recording, open_recording
 
-__all__ = ["ViewSummary", "log_flight", "view_flight"]
+__all__ = ["ViewSummary", "flight_eye", "log_flight", "view_flight"]
 
 
 @dataclass(frozen=True)
@@ -280,6 +280,26 @@ def log_flight(
     )
 
 
+def flight_eye(
+    flight: Flight,
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """The 3-D camera for ``flight`` (:func:`datas.view.blueprint.scene_eye`): framing the
+    winch, the tower and the aerostat's track, across the flight's mean wind."""
+    fixed = np.empty((0, 3))
+    site = flight.site
+    if site is not None and site.tower_east_m is not None and site.tower_north_m is not None:
+        te, tn = site.tower_east_m - site.winch_east_m, site.tower_north_m - site.winch_north_m
+        fixed = np.array([[te, tn, 0.0], [te, tn, ViewOptions().tower_height_m]])
+    try:
+        track = aerostat_track(flight)
+        points = np.column_stack([track.east_m, track.north_m, track.up_m])
+    except FlightFormatError:
+        points = fixed  # no positions: the winch and the tower
+    overall = quiet_wind_stats(wind_series(flight))
+    direction = None if overall is None else overall.direction_deg
+    return scene_eye(points, direction, fixed_m=fixed)
+
+
 def view_flight(
     path: str | os.PathLike[str],
     target: ViewTarget,
@@ -316,7 +336,8 @@ def view_flight(
     flight = read_flight(Path(path))
     info = flight.flight_info
     name = info.name if info is not None else Path(path).stem
-    rec, url = open_recording(target, name, flight_blueprint(options=opts), opts)
+    blueprint = flight_blueprint(options=opts, eye=flight_eye(flight))
+    rec, url = open_recording(target, name, blueprint, opts)
     try:
         summary = log_flight(flight, rec, opts)
     except BaseException:

@@ -82,9 +82,13 @@ class EngineConfig:
 
     ``seeds`` is the ensemble size for detection and fits, ``signature_seeds`` for the
     signatures (common random numbers make a few enough); ``huber_c`` bounds each
-    statistic's weight; a mismatch needs the loss beyond ``null_factor`` times the
-    largest sim-against-sim loss and at least ``min_flagged`` statistics beyond
-    ``z_flag``.
+    statistic's weight. A mismatch is one of three tests against the sim-against-sim
+    null: the whole loss beyond ``null_factor`` times the null's median, or the largest
+    ``top_m`` z^2 beyond ``top_factor`` times the null's largest, each with at least
+    ``min_flagged`` statistics beyond ``z_flag``; or the loss one effect's signature
+    explains beyond ``signature_factor`` times the most the null's members get from any
+    signature (the directional test of the local approach: an effect moves many
+    statistics a little, coherently).
     """
 
     seeds: int = 12
@@ -101,6 +105,7 @@ class EngineConfig:
     top_m: int = 6
     top_clip: float = 8.0
     top_factor: float = 1.5
+    signature_factor: float = 1.5
     seed0: int = 1000
     effects: tuple[str, ...] = tuple(EFFECTS)
 
@@ -162,6 +167,7 @@ class DiagnosisResult:
     null_losses: list[float]
     threshold: float
     z: dict[str, float]
+    tests: dict[str, dict[str, float]]
     mismatches: list[Mismatch]
     candidates: list[Candidate]
     chosen: list[Chosen]
@@ -201,21 +207,28 @@ def _top_loss(z: np.ndarray, m: int, clip: float) -> float:
     return float(np.sum(a * a))
 
 
-def _null_losses(
-    base: Ensemble, c: float, top_m: int, clip: float
-) -> tuple[list[float], list[float]]:
-    """Each member against the others: the losses a flight the baseline explains gets.
-
-    Returns the robust losses over all statistics and the top-``top_m`` losses.
-    """
-    out, top = [], []
+def _null_z(base: Ensemble, c: float) -> list[np.ndarray]:
+    """Each member against the others: the z-scores a flight the baseline explains gets."""
+    out = []
     n = base.values.shape[0]
     for j in range(n):
         rest = Ensemble(base.settings, base.keys, np.delete(base.values, j, axis=0))
-        st = _Stats(rest, base.values[j], c)
-        out.append(st.loss())
-        top.append(_top_loss(st.z(), top_m, clip))
-    return out, top
+        out.append(_Stats(rest, base.values[j], c).z())
+    return out
+
+
+def _explained(
+    z: np.ndarray, signatures: Mapping[str, np.ndarray], specs: Sequence[EffectSpec], c: float
+) -> dict[str, float]:
+    """Per effect, the robust loss its signature removes from ``z`` at the best scale."""
+    m = np.isfinite(z)
+    full = float(np.sum(huber(z[m], c)))
+    out = {}
+    for spec in specs:
+        lo, hi = (b / spec.step for b in spec.a_bounds)
+        _, loss = _fit_scale(z, signatures[spec.id], c, (min(lo, hi), max(lo, hi)))
+        out[spec.id] = full - loss
+    return out
 
 
 def _parse_key(key: str) -> tuple[float, str, str, tuple[float, float] | None]:
@@ -284,7 +297,9 @@ def run_diagnosis(
     st = _Stats(base, r, cfg.huber_c)
     z0 = st.z()
     loss0 = st.loss()
-    null, null_top = _null_losses(base, cfg.huber_c, cfg.top_m, cfg.top_clip)
+    null_z = _null_z(base, cfg.huber_c)
+    null = [float(np.nansum(huber(zj, cfg.huber_c))) for zj in null_z]
+    null_top = [_top_loss(zj, cfg.top_m, cfg.top_clip) for zj in null_z]
     # A flight the baseline explains scatters about the null's median (the whole-flight
     # test); a mismatch confined to a few statistics (a time offset moves only the lags)
     # shows in the largest few z^2 instead, judged against the largest the null shows.
@@ -301,15 +316,45 @@ def run_diagnosis(
         mismatches.append(
             Mismatch(seg, ch, stat, band, float(r[i]), float(st.mu[i]), float(z0[i]), keys[i])
         )
-    is_mismatch = (loss0 > threshold or top0 > top_threshold) and int(
-        flagged.sum()
-    ) >= cfg.min_flagged
+
+    # -- 2. signatures with common random numbers ------------------------------------
+    base_sig = Ensemble.from_series({}, base_series[: len(sig_seeds)], keys)
+    specs = [EFFECTS[e] for e in cfg.effects]
+
+    def spec_base(spec: EffectSpec) -> float:
+        return (baselines or {}).get(spec.id, spec.baseline)
+
+    signatures: dict[str, np.ndarray] = {}
+    for i, spec in enumerate(specs):
+        say(f"signature of {spec.id}", 0.05 + 0.45 * i / len(specs))
+        settings = {spec.id: spec.params(spec.step, spec_base(spec))}
+        pert = Ensemble.from_series(settings, ensemble(settings, sig_seeds), keys)
+        diff = np.nanmean(pert.values - base_sig.values, axis=0)
+        signatures[spec.id] = diff / st.sigma  # z per step
+    # the directional test: an effect moves many statistics a little, coherently, which the
+    # whole loss barely sees; the loss its signature explains is judged against the most
+    # any signature explains of a null member
+    explained0 = _explained(z0, signatures, specs, cfg.huber_c)
+    null_explained = [max(_explained(zj, signatures, specs, cfg.huber_c).values()) for zj in null_z]
+    sig0 = max(explained0.values()) if explained0 else 0.0
+    sig_threshold = cfg.signature_factor * max(null_explained)
+    tests = {
+        "loss": {"value": loss0, "threshold": threshold},
+        "top": {"value": top0, "threshold": top_threshold},
+        "signature": {"value": sig0, "threshold": sig_threshold},
+    }
+    # the loss and top tests also need a few statistics far out (one that jumps is not a
+    # mismatch); the directional test needs many that move together, as a signature says
+    is_mismatch = (
+        (loss0 > threshold or top0 > top_threshold) and int(flagged.sum()) >= cfg.min_flagged
+    ) or sig0 > sig_threshold
     result = DiagnosisResult(
         verdict="mismatch" if is_mismatch else "consistent",
         loss=loss0,
         null_losses=null,
         threshold=threshold,
         z=dict(zip(keys, z0.tolist(), strict=True)),
+        tests=tests,
         mismatches=mismatches,
         candidates=[],
         chosen=[],
@@ -322,25 +367,6 @@ def run_diagnosis(
             "heldout_after": None,
         },
     )
-    if not is_mismatch:
-        result.simulations = sims
-        say("consistent", 1.0)
-        return result
-
-    # -- 2. signatures with common random numbers ------------------------------------
-    base_sig = Ensemble.from_series({}, base_series[: len(sig_seeds)], keys)
-    specs = [EFFECTS[e] for e in cfg.effects]
-
-    def spec_base(spec: EffectSpec) -> float:
-        return (baselines or {}).get(spec.id, spec.baseline)
-
-    signatures: dict[str, np.ndarray] = {}
-    for i, spec in enumerate(specs):
-        say(f"signature of {spec.id}", 0.1 + 0.4 * i / len(specs))
-        settings = {spec.id: spec.params(spec.step, spec_base(spec))}
-        pert = Ensemble.from_series(settings, ensemble(settings, sig_seeds), keys)
-        diff = np.nanmean(pert.values - base_sig.values, axis=0)
-        signatures[spec.id] = diff / st.sigma  # z per step
     cands = []
     for spec in specs:
         lo, hi = (b / spec.step for b in spec.a_bounds)
@@ -352,6 +378,10 @@ def run_diagnosis(
         )
     cands.sort(key=lambda c: -c.score)
     result.candidates = cands
+    if not is_mismatch:
+        result.simulations = sims
+        say("consistent", 1.0)
+        return result
     ids = [c.effect for c in cands]
     for i, a_id in enumerate(ids[:4]):
         for b_id in ids[i + 1 : 5]:

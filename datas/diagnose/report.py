@@ -78,6 +78,7 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
             "threshold": res.threshold,
             "null_losses": res.null_losses,
             "statistics": len(res.z),
+            "tests": res.tests,
         },
         "confounded": [{"effects": [a, b], "signature_cosine": c} for a, b, c in res.confounded],
         "simulations": res.simulations,

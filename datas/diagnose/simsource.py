@@ -11,7 +11,6 @@ flight file, and reads back the same summary statistics as from the recording.
 
 from __future__ import annotations
 
-import math
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -33,6 +32,7 @@ from datas.sim.output import FlightSpec, simulate_flight, write_flight
 
 __all__ = [
     "Nuisance",
+    "intensity_estimate_ratio",
     "configure_from_recording",
     "effects_from_settings",
     "SimSummarySource",
@@ -50,10 +50,22 @@ def effects_from_settings(settings: dict[str, dict[str, float]]) -> Effects:
 class Nuisance:
     """Standard deviations of the configured conditions' sampling errors.
 
-    The conditions a validation configures from a recording are estimates: under the
-    baseline page, m fitted from 3, 5 and 10 m over 30 minutes scatters by about 0.03 and
-    U10 by about 3 % (diagnosis-notes.md); both scale as 1/sqrt(duration). Each ensemble
-    member draws its conditions from these (the same draw for the same seed).
+    The conditions a validation configures from a recording are estimates (diagnosis-notes.md:
+    over 30 minutes m scatters by about +-0.03 and U10 by about 3 %). Measured under the
+    baseline page (24 simulated Flight 9 flights of three segments each, 120 s spin-up):
+
+    ==============  =========  =======  =======
+    recorded        sd U10     sd m     sd I
+    ==============  =========  =======  =======
+    3 x 3 min       2.95 %     0.027    6.2 %
+    3 x 5 min       2.25 %     0.021    4.4 %
+    3 x 10 min      1.30 %     0.013    3.3 %
+    ==============  =========  =======  =======
+
+    (the notes' +-0.03 is about two of these sd). :meth:`for_duration` interpolates them as
+    powers of the recorded duration and widens them by ``margin`` (25 %), for flights made by
+    other implementations of the page. Each ensemble member draws its conditions from these
+    (the same draw for the same seed).
     """
 
     U_ref_rel: float
@@ -61,9 +73,25 @@ class Nuisance:
     I_rel: float
 
     @classmethod
-    def for_duration(cls, seconds: float) -> Nuisance:
-        k = math.sqrt(1800.0 / max(seconds, 60.0))
-        return cls(U_ref_rel=0.03 * k, m=0.03 * k, I_rel=0.05 * k)
+    def for_duration(cls, seconds: float, margin: float = 1.25) -> Nuisance:
+        r = 1800.0 / max(seconds, 60.0)
+        return cls(
+            U_ref_rel=margin * 0.013 * r**0.68,
+            m=margin * 0.0127 * r**0.62,
+            I_rel=margin * 0.033 * r**0.52,
+        )
+
+
+def intensity_estimate_ratio(seconds: float) -> float:
+    """Mean of the measured over the true intensity for ``seconds`` of recorded segments.
+
+    The flight's intensity (the 10 m anemometer's sd over its mean) reads low on short
+    records, which lack the spectrum's lowest band: measured under the baseline page (as for
+    :class:`Nuisance`), 0.930 for 3 x 3 min, 0.951 for 3 x 5 min, 0.964 for 3 x 10 min,
+    i.e. 1 - 0.036 (1800 s / T)^0.55. The configured intensity is the measured one over
+    this ratio, so that the ensemble is as turbulent as the flight was.
+    """
+    return 1.0 - 0.036 * (1800.0 / max(seconds, 60.0)) ** 0.55
 
 
 def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, Nuisance]:
@@ -75,9 +103,10 @@ def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, 
     if not a.segments:
         raise FlightFormatError(f"{a.path}: no segment of constant tether length to simulate")
     m = a.wind.shear_exponent if a.wind.shear_exponent is not None else 0.11
+    recorded_s = float(sum(s.duration_s for s in a.segments))
     wind = WindParams(
         U_ref=a.wind.u10_mps,
-        I=a.wind.intensity,
+        I=a.wind.intensity / intensity_estimate_ratio(recorded_s),
         m=max(m, 0.0),
         direction_deg=a.wind.direction_deg if a.wind.direction_deg is not None else 0.0,
     )

@@ -252,11 +252,18 @@ def segment_summaries(
                     _phase_slope_delay(Tu, c, fs_t, cfg.window_s),
                 )
     # the vanes: spread and slow wander of the direction (meander)
+    vane_logs = []
     for s in wind_series(flight):
         d = s.direction_between(t0, seg.end_s)
         if len(d) >= 20:
             dev = (d - circular_mean_deg(d) + 180.0) % 360.0 - 180.0
-            add(f"vane_{s.height_m:g}m", "log_sigma", float(np.log10(np.std(dev, ddof=1) + 1e-6)))
+            v = float(np.log10(np.std(dev, ddof=1) + 1e-6))
+            vane_logs.append(v)
+            add(f"vane_{s.height_m:g}m", "log_sigma", v)
+    if len(vane_logs) >= 2:
+        # a wandering mean direction moves every vane alike, each one's own turbulence does
+        # not: their mean is the sharper statistic of it
+        add("vanes", "mean_log_sigma", float(np.mean(vane_logs)))
     return rows
 
 

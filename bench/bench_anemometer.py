@@ -3,7 +3,8 @@
 Prints the decode rate of the paper's tower (three 05103, six channels at 300 Hz) fed in
 0.1 s DAQ blocks, as samples per second and as a ratio to real time; then the decoder's errors
 against the encoder's truth: steady clean winds (speed over each 0.2 s interval, direction over
-each 2 s), gusty winds with noise, 60 Hz hum, a DC offset and 12-bit steps, 40 m/s at
+each 2 s), steady winds just under the Nyquist speed (14-14.6 m/s, clean and realistic),
+gusty winds with noise, 60 Hz hum, a DC offset and 12-bit steps, 40 m/s at
 :data:`~datas.drivers.young05103.FAST_RATE_HZ`, and the lowest speed flagged as aliased at
 300 Hz. Last, the SY016 line parser's rate.
 """
@@ -94,6 +95,18 @@ def _accuracy() -> None:
         f"clean steady 0.5-13.5 m/s, 300 Hz: speed max {es.max():.4f} m/s, "
         f"direction max {ed.max():.4f} deg"
     )
+    # just under the Nyquist speed (14.7 m/s at 300 Hz: 2.0-2.1 samples per cycle)
+    rng = np.random.default_rng(2)
+    for imp, label in ((None, "clean"), (REAL, "realistic")):
+        parts = []
+        for v in (14.0, 14.2, 14.4, 14.5, 14.6):
+            worst = 0.0
+            for ph in (0.0, 0.37, 0.71):
+                sig = encode_05103(np.full(n, v), np.full(n, 10.0), RATE, CFG, impairments=imp,
+                                   rng=rng, phase0_cycles=ph)  # fmt: skip
+                worst = max(worst, float(np.abs(_errors(sig, *_decode(sig)[:2])[0]).max()))
+            parts.append(f"{v:g}: {worst:.4f}")
+        print(f"near Nyquist, {label}, speed max error (m/s): " + ", ".join(parts))
     rng = np.random.default_rng(1)
     es_all, ed_all = [], []
     for mean in (2.0, 5.0, 8.0, 10.5):

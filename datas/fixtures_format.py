@@ -35,6 +35,24 @@ A fixture is a folder::
     nominal_period_s = 1.0
     commands = ["LOG COM1 BESTPOSB ONTIME 1", "LOG COM1 RANGEB ONTIME 1"]
 
+An analog DAQ (the anemometers on the PMD-1208FS) is a device of kind ``"daq"``: a voltage
+capture played by the fake DAQ (:class:`datas.drivers.daq.FakeDaq`'s interface) instead of a
+byte stream::
+
+    [devices.tower]
+    kind = "daq"
+    capture = "tower.i16"           # int16 little-endian counts, one scan after the other
+    lsb_v = 0.0048828125            # volts per count (a .npz capture holds volts instead)
+    rate_hz = 300.0                 # scans per second
+    channels = ["ws_3m", "wd_3m", "ws_5m", "wd_5m", "ws_10m", "wd_10m"]
+    start_s = 1.0                   # fixture time of the first scan, s
+    clock_ppm = 40.0                # the DAQ's crystal ran this fast (default 0)
+    # recorder keys of a daq device (datas.recorder.config): type, anemometers, ...
+    type = "daq"
+
+``[truth]`` (optional) names files of the generator's truth (``wind = "truth_wind.csv"``), for
+tests; the format gives them no meaning.
+
 The ``/raw/<device>`` topics of a flight file are a fixture too (:func:`fixture_from_flight`):
 the bytes are the messages' data, the arrivals their ``publish_time`` (host wall clock), the
 devices' type, kind and commands come from the ``datas.recorder`` metadata record the
@@ -49,20 +67,23 @@ import json
 import math
 import tomllib
 from collections.abc import Iterator
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from datas.drivers.daq import VoltageCapture, load_capture, save_capture
 from datas.errors import ConfigError, DatasError
 from datas.flight import PAPER_AEROSTAT, AerostatInfo, Site
 
 __all__ = [
     "FORMAT",
     "Fixture",
+    "FixtureDaq",
     "FixtureDevice",
     "FixtureEvent",
+    "excerpt",
     "fixture_from_flight",
     "load_fixture",
     "save_fixture",
@@ -70,6 +91,7 @@ __all__ = [
 
 FORMAT = "datas-fixture-1"
 _DEVICE_KEYS = ("kind", "stream", "chunks", "responses", "default_response")
+_DAQ_KEYS = ("kind", "capture", "lsb_v", "rate_hz", "channels", "start_s", "clock_ppm")
 _KINDS = ("serial", "tcp")
 DEFAULT_RESPONSE = "<OK\r\n[COM1]"
 
@@ -168,6 +190,73 @@ class FixtureDevice:
         return int(self.arrival_ns[min(k, len(ends) - 1)])
 
 
+@dataclass(frozen=True, eq=False)
+class FixtureDaq:
+    """One analog DAQ's capture: what it sampled, from fixture time ``start_s``.
+
+    Attributes
+    ----------
+    name : str
+        Device name.
+    capture : VoltageCapture
+        The voltages (``[channels, n]``), rate and channel names.
+    start_s : float
+        Fixture time of scan 0, s.
+    lsb_v : float or None
+        Volts per count when the capture is stored as int16 counts (a 12-bit DAQ's steps),
+        None to store volts (``.npz``).
+    recorder : dict
+        Recorder device keys (``type = "daq"``, ``anemometers``...).
+    clock_ppm : float
+        How fast the DAQ's crystal ran, ppm: scan ``k`` was taken at ``start_s + k / (rate_hz
+        (1 + clock_ppm 1e-6))`` (``rate_hz`` is the nominal rate the DAQ reports).
+    """
+
+    name: str
+    capture: VoltageCapture
+    start_s: float = 0.0
+    lsb_v: float | None = None
+    recorder: dict[str, Any] = field(default_factory=dict)
+    clock_ppm: float = 0.0
+
+    def __post_init__(self) -> None:
+        where = f"fixture device {self.name}"
+        if not (math.isfinite(self.start_s) and self.start_s >= 0):
+            raise ConfigError(f"{where}: start_s must be >= 0, got {self.start_s!r}")
+        if self.lsb_v is not None and not (math.isfinite(self.lsb_v) and self.lsb_v > 0):
+            raise ConfigError(f"{where}: lsb_v must be > 0, got {self.lsb_v!r}")
+
+    @property
+    def kind(self) -> str:
+        return "daq"
+
+    @property
+    def type(self) -> str:
+        return str(self.recorder.get("type", "daq"))
+
+    @property
+    def rate_hz(self) -> float:
+        return float(self.capture.rate_hz)
+
+    @property
+    def n(self) -> int:
+        """Scans in the capture."""
+        return self.capture.n
+
+    def time_of(self, column: float) -> float:
+        """Fixture time of capture column (scan) `column`, s (on the DAQ's true rate)."""
+        return self.start_s + float(column) / (self.capture.rate_hz * (1 + 1e-6 * self.clock_ppm))
+
+    def column_at(self, fixture_s: float) -> float:
+        """The (fractional) capture column sampled at fixture time `fixture_s`."""
+        return (fixture_s - self.start_s) * self.capture.rate_hz * (1 + 1e-6 * self.clock_ppm)
+
+    @property
+    def duration_s(self) -> float:
+        """Fixture time of the last scan, s."""
+        return self.time_of(max(0, self.n - 1))
+
+
 @dataclass(frozen=True)
 class FixtureEvent:
     """An operator event during the stream, ``at_s`` seconds from the start."""
@@ -197,6 +286,10 @@ class Fixture:
         Truth, when the fixture was generated: the GPST of arrival 0.
     path : Path or None
         Where it was read from.
+    daqs : tuple of FixtureDaq
+        Analog DAQs (voltage captures), apart from the byte-stream devices.
+    truth : dict of str to str
+        Files of the generator's truth, relative to the fixture folder (``[truth]``).
     """
 
     name: str
@@ -209,6 +302,8 @@ class Fixture:
     events: tuple[FixtureEvent, ...] = ()
     arrival_origin_gpst_ns: int | None = None
     path: Path | None = field(default=None, compare=False)
+    daqs: tuple[FixtureDaq, ...] = ()
+    truth: dict[str, str] = field(default_factory=dict)
 
     def device(self, name: str) -> FixtureDevice:
         for d in self.devices:
@@ -216,9 +311,62 @@ class Fixture:
                 return d
         raise ConfigError(f"fixture {self.name}: no device {name!r}")
 
+    def daq(self, name: str) -> FixtureDaq:
+        for d in self.daqs:
+            if d.name == name:
+                return d
+        raise ConfigError(f"fixture {self.name}: no DAQ {name!r}")
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every device's name: byte streams, then DAQs."""
+        return tuple(d.name for d in self.devices) + tuple(d.name for d in self.daqs)
+
+    def truth_path(self, key: str) -> Path | None:
+        """The truth file `key` (``"wind"``), if the fixture has one."""
+        if key not in self.truth or self.path is None:
+            return None
+        folder = self.path if self.path.is_dir() else self.path.parent
+        return folder / self.truth[key]
+
     @property
     def duration_s(self) -> float:
-        return max((d.duration_s for d in self.devices), default=0.0)
+        return max(
+            [d.duration_s for d in self.devices] + [d.duration_s for d in self.daqs], default=0.0
+        )
+
+
+def excerpt(fixture: Fixture, end_s: float) -> Fixture:
+    """The fixture's first `end_s` seconds: reads arrived by then, scans taken by then, events.
+
+    The excerpt keeps the fixture's ``path`` (its truth files stay where they are).
+
+    Raises
+    ------
+    ConfigError
+        `end_s` is not > 0.
+    """
+    if not (math.isfinite(end_s) and end_s > 0):
+        raise ConfigError(f"excerpt: end_s must be > 0, got {end_s!r}")
+    devices = []
+    for d in fixture.devices:
+        k = int(np.searchsorted(d.arrival_ns, round(end_s * 1e9), side="right"))
+        n = int(d.lengths[:k].sum())
+        devices.append(
+            replace(d, data=d.data[:n], arrival_ns=d.arrival_ns[:k], lengths=d.lengths[:k])
+        )
+    daqs = []
+    for q in fixture.daqs:
+        k = max(1, min(q.n, int(math.floor(q.column_at(end_s))) + 1))
+        cap = q.capture
+        daqs.append(replace(q, capture=VoltageCapture(cap.rate_hz, cap.channels, cap.volts[:, :k])))
+    return replace(
+        fixture,
+        name=f"{fixture.name}[:{end_s:g}s]",
+        devices=tuple(devices),
+        daqs=tuple(daqs),
+        events=tuple(e for e in fixture.events if e.at_s <= end_s),
+    )
 
 
 # --------------------------------------------------------------------------- reading
@@ -290,9 +438,13 @@ def load_fixture(path: str | Path) -> Fixture:
     except (TypeError, ValueError, DatasError) as e:
         raise ConfigError(f"{toml_path}: bad [site] or [aerostat]: {e}") from None
     devices = []
+    daqs = []
     for name, t in (doc.get("devices") or {}).items():
         if not isinstance(t, dict):
             raise ConfigError(f"{toml_path}: devices.{name} must be a table")
+        if t.get("kind") == "daq":
+            daqs.append(_load_daq(toml_path, name, t))
+            continue
         stream = folder / str(t.get("stream", f"{name}.bin"))
         try:
             data = stream.read_bytes()
@@ -319,8 +471,11 @@ def load_fixture(path: str | Path) -> Fixture:
                 recorder=recorder,
             )
         )
-    if not devices:
+    if not devices and not daqs:
         raise ConfigError(f"{toml_path}: no [devices.NAME] table")
+    truth = doc.get("truth") or {}
+    if not isinstance(truth, dict) or not all(isinstance(v, str) for v in truth.values()):
+        raise ConfigError(f"{toml_path}: [truth] must map names to file names")
     events = []
     for i, e in enumerate(doc.get("events", [])):
         try:
@@ -347,7 +502,44 @@ def load_fixture(path: str | Path) -> Fixture:
         events=tuple(events),
         arrival_origin_gpst_ns=None if origin is None else int(origin),
         path=folder,
+        daqs=tuple(daqs),
+        truth={str(k): str(v) for k, v in truth.items()},
     )
+
+
+def _load_daq(toml_path: Path, name: str, t: dict[str, Any]) -> FixtureDaq:
+    """A ``kind = "daq"`` device: its capture (int16 counts or a ``.npz`` of volts)."""
+    where = f"{toml_path}: devices.{name}"
+    file = toml_path.parent / str(t.get("capture", f"{name}.i16"))
+    recorder = {k: v for k, v in t.items() if k not in _DAQ_KEYS}
+    try:
+        start_s = float(t.get("start_s", 0.0))
+        ppm = float(t.get("clock_ppm", 0.0))
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: start_s and clock_ppm must be numbers") from None
+    if file.suffix == ".npz":
+        cap = load_capture(file)
+        return FixtureDaq(name, cap, start_s, None, recorder, ppm)
+    try:
+        rate = float(t["rate_hz"])
+        lsb = float(t["lsb_v"])
+        channels = tuple(str(c) for c in t["channels"])
+    except KeyError as e:
+        raise ConfigError(f"{where}: an int16 capture needs {e.args[0]}") from None
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: rate_hz and lsb_v must be numbers, channels names") from None
+    try:
+        raw = file.read_bytes()
+    except OSError as e:
+        raise ConfigError(f"{file}: cannot read: {e.strerror}") from None
+    nch = len(channels)
+    if nch == 0 or len(raw) % (2 * nch):
+        raise ConfigError(
+            f"{file}: {len(raw)} bytes is not a whole number of {nch}-channel int16 scans"
+        )
+    counts = np.frombuffer(raw, dtype="<i2").reshape(-1, nch).T
+    cap = VoltageCapture(rate, channels, counts.astype(np.float64) * lsb)
+    return FixtureDaq(name, cap, start_s, lsb, recorder, ppm)
 
 
 def fixture_from_flight(path: str | Path) -> Fixture:
@@ -479,6 +671,8 @@ def save_fixture(fixture: Fixture, folder: str | Path) -> Path:
             lines.append(f"value = {e.value!r}")
         if e.text:
             lines.append(f"text = {_toml(e.text)}")
+    if fixture.truth:
+        lines += ["", "[truth]"] + [f"{k} = {_toml(v)}" for k, v in fixture.truth.items()]
     for d in fixture.devices:
         (out / f"{d.name}.bin").write_bytes(d.data)
         rows = "\n".join(
@@ -499,6 +693,28 @@ def save_fixture(fixture: Fixture, folder: str | Path) -> Path:
             lines.append(f"{k} = {_toml(list(v) if isinstance(v, tuple) else v)}")
         if d.responses:
             lines.append(f"responses = {_toml(dict(d.responses))}")
+    for q in fixture.daqs:
+        lines += ["", f"[devices.{q.name}]", 'kind = "daq"']
+        cap = q.capture
+        if q.lsb_v is not None:
+            counts = np.round(cap.volts / q.lsb_v)
+            if np.abs(counts).max(initial=0) > 32767:
+                raise ConfigError(f"fixture device {q.name}: counts beyond int16 at lsb_v")
+            (out / f"{q.name}.i16").write_bytes(counts.T.astype("<i2").tobytes())
+            lines += [
+                f"capture = {_toml(q.name + '.i16')}",
+                f"lsb_v = {q.lsb_v!r}",
+                f"rate_hz = {float(cap.rate_hz)!r}",
+                f"channels = {_toml(list(cap.channels))}",
+            ]
+        else:
+            save_capture(out / f"{q.name}.npz", cap)
+            lines.append(f"capture = {_toml(q.name + '.npz')}")
+        lines.append(f"start_s = {float(q.start_s)!r}")
+        if q.clock_ppm:
+            lines.append(f"clock_ppm = {float(q.clock_ppm)!r}")
+        for k, v in q.recorder.items():
+            lines.append(f"{k} = {_toml(list(v) if isinstance(v, tuple) else v)}")
     path = out / "fixture.toml"
     path.write_text("\n".join(lines) + "\n")
     return path

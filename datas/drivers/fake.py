@@ -22,6 +22,11 @@ Faults (:class:`Fault`, :func:`parse_faults`) are injected at stated times of th
 * ``corrupt``: one byte in the body of each of the next ``count`` frames is flipped (their
   CRC fails).
 
+A fixture's analog DAQ (a voltage capture) is served by :class:`DaqReplayDevice` behind the
+:class:`~datas.drivers.daq.DaqBackend` interface the recorder uses for the real PMD-1208FS;
+its faults: ``unplug`` (a USB error, then the device is gone for ``duration_s``) and
+``silence`` (the scan stops delivering).
+
 Each fault's effect is recorded as an :class:`Outage`: when it started, when the stream
 resumed (the recorder reconnected and its start-up commands were answered), and exactly which
 byte ranges of the fixture stream were never delivered, or were corrupted. While the link is
@@ -31,6 +36,7 @@ down, the fixture's bytes are lost, as they would be in the field.
 from __future__ import annotations
 
 import errno
+import math
 import os
 import re
 import select
@@ -42,14 +48,19 @@ from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+
+from datas.drivers.daq import DaqBackend, DaqConfig
 from datas.drivers.transport import LinkLostError
-from datas.errors import ConfigError
-from datas.fixtures_format import FixtureDevice
+from datas.errors import ConfigError, DeviceError
+from datas.fixtures_format import FixtureDaq, FixtureDevice
 
 __all__ = [
     "FAULT_KINDS",
+    "DaqReplayDevice",
     "Fault",
     "Outage",
     "PtyDevice",
@@ -845,3 +856,268 @@ class TcpDevice(ReplayDevice):
         self._client = None
         self._dead = []
         self._listen = None
+
+
+# --------------------------------------------------------------------------- the DAQ
+
+
+class DaqReplayDevice:
+    """A fixture's voltage capture served as a DAQ: the device side of a replayed DAQ.
+
+    The recorder gets its backends from :meth:`backend` (its ``daq_factory``): each one opened
+    is the device plugged in, each scan started is a new scan, as on the real PMD-1208FS. Once
+    :meth:`begin` set the timeline, capture column ``c`` is sampled at fixture time
+    ``device.time_of(c)`` and its block is handed over when its last sample has been taken
+    (real time ``t0 + time / speed``); a scan started later begins with the column due then
+    (the wind went on blowing while the DAQ was away), its sample indices from 0.
+
+    Faults (:class:`Fault`): ``unplug`` (the scan fails with a USB error at ``at_s`` and the
+    device cannot be opened for ``duration_s``), ``silence`` (the running scan stops
+    delivering, as a stalled USB pipe; a scan started afterwards works). Every column never
+    handed over is in an :class:`Outage`'s ``lost`` ranges (capture columns, not bytes).
+
+    Parameters
+    ----------
+    device : FixtureDaq
+        The capture and its start.
+    speed : float
+        Play this many times faster than recorded.
+    faults : iterable of Fault
+        This device's faults.
+    """
+
+    kind = "daq"
+
+    def __init__(
+        self, device: FixtureDaq, *, speed: float = 1.0, faults: Iterable[Fault] = ()
+    ) -> None:
+        if not speed > 0:
+            raise ConfigError(f"speed must be > 0, got {speed!r}")
+        self.device = device
+        self.speed = float(speed)
+        self.faults = tuple(
+            sorted((f for f in faults if f.device == device.name), key=lambda f: f.at_s)
+        )
+        for f in self.faults:
+            if f.kind not in ("unplug", "silence"):
+                raise ConfigError(f"fault {f}: a DAQ can be unplugged or go silent, not {f.kind}")
+        self.ready = threading.Event()  # a scan is running
+        self.done = threading.Event()  # every column was handed over or lost
+        self.error: BaseException | None = None
+        self._lock = threading.RLock()
+        self._begun = threading.Event()
+        self._t0 = 0.0
+        self._fired = 0  # faults whose time has come
+        self._session = 0  # id of the scan now allowed to run (a fault kills the current one)
+        self._killed: dict[int, str] = {}  # scan id -> the fault that ended it
+        self.next_column = 0  # first capture column not handed over yet
+        self.outages: list[Outage] = []
+        self._outage: Outage | None = None
+        self.connections = 0
+        self.scans = 0
+        self.scan_starts: list[int] = []  # capture column of each scan's index 0
+        self.rng = np.random.default_rng(sum(device.name.encode()))  # USB latencies
+
+    @property
+    def name(self) -> str:
+        return self.device.name
+
+    @property
+    def url(self) -> str:
+        return f"daq://fake/{self.device.name}"
+
+    def start(self) -> None:
+        """Nothing to start: the device acts when the recorder calls its backend."""
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Nothing runs; an outage still open never ended."""
+
+    def begin(self, t0: float) -> None:
+        """Start the timeline at real monotonic ``t0``."""
+        with self._lock:
+            self._t0 = t0
+            self._begun.set()
+
+    @property
+    def begun(self) -> bool:
+        return self._begun.is_set()
+
+    def fixture_time(self, real: float | None = None) -> float:
+        r = time.monotonic() if real is None else real
+        return (r - self._t0) * self.speed
+
+    def real_time(self, fixture_s: float) -> float:
+        return self._t0 + fixture_s / self.speed
+
+    def backend(self, *_: object) -> DaqBackend:
+        """A new backend on this device (the recorder's ``daq_factory``)."""
+        return _ReplayDaqBackend(self)
+
+    # ---------------------------------------------------------------- state
+
+    def _unplugged(self, ft: float) -> Fault | None:
+        for f in self.faults:
+            if f.kind == "unplug" and f.at_s <= ft < f.at_s + f.duration_s:
+                return f
+        return None
+
+    def _fire(self, ft: float) -> None:
+        """Apply the faults whose time has come (outages start; a silence kills the scan)."""
+        while self._fired < len(self.faults) and self.faults[self._fired].at_s <= ft:
+            f = self.faults[self._fired]
+            self._fired += 1
+            if self._outage is not None:  # already down: the fault extends the outage
+                self._outage.kind += f"+{f.kind}"
+            else:
+                self._outage = Outage(self.device.name, f.kind, f.at_s)
+                self.outages.append(self._outage)
+            self._killed.setdefault(self._session, f.kind)
+            self._session += 1  # the running scan is dead either way
+
+    def _open(self) -> None:
+        with self._lock:
+            ft = self.fixture_time() if self.begun else 0.0
+            self._fire(ft)
+            f = self._unplugged(ft) if self.begun else None
+            if f is not None:
+                raise DeviceError(
+                    f"fake DAQ {self.device.name}: not found (unplugged at {f.at_s:g} s)"
+                )
+            self.connections += 1
+
+    def _start_scan(self) -> tuple[int, int]:
+        """(scan id, first column) of a new scan."""
+        with self._lock:
+            self.scans += 1
+            if not self.begun:
+                c0 = self.next_column
+            else:
+                ft = self.fixture_time()
+                self._fire(ft)
+                c0 = max(self.next_column, math.ceil(self.device.column_at(ft) - 1e-9))
+                c0 = min(c0, self.device.n)
+            if c0 > self.next_column:
+                o = self._outage
+                if o is None:
+                    o = self._outage = Outage(self.device.name, "disconnected", self.fixture_time())
+                    self.outages.append(o)
+                o.add_lost(self.next_column, c0)
+                self.next_column = c0
+            self.scan_starts.append(c0)
+            self.ready.set()
+            return self._session, c0
+
+    def _take(self, scan: int, col: int, n: int) -> str | None:
+        """Hand over columns [col, col + n) of scan `scan`: None, or why they cannot be."""
+        with self._lock:
+            if not self.begun:
+                return "wait"
+            ft_due = self.device.time_of(col + n - 1)
+            self._fire(ft_due)
+            if self._unplugged(ft_due) is not None:
+                return "unplugged"
+            if scan != self._session:
+                return "unplugged" if self._killed.get(scan) == "unplug" else "silent"
+            if self._outage is not None:
+                self._outage.end_s = self.fixture_time()
+                self._outage = None
+            self.next_column = col + n
+            if self.next_column >= self.device.n:
+                self.done.set()
+            return None
+
+    def poll(self) -> None:
+        """Apply the faults due; mark the capture played out once it was all handed over, or
+        its end has passed while no scan was taking it."""
+        with self._lock:
+            if not self.begun or self.done.is_set():
+                return
+            ft = self.fixture_time()
+            self._fire(ft)
+            if ft > self.device.duration_s + 0.5 and self._outage is not None:
+                self.finish()
+
+    def finish(self) -> None:
+        """The replay ends: columns not handed over yet are lost (an outage ``"end"``)."""
+        with self._lock:
+            if self.next_column < self.device.n:
+                o = self._outage
+                if o is None:
+                    o = self._outage = Outage(self.device.name, "end", self.fixture_time())
+                    self.outages.append(o)
+                o.add_lost(self.next_column, self.device.n)
+                self.next_column = self.device.n
+            self.done.set()
+
+
+class _ReplayDaqBackend(DaqBackend):
+    """The recorder's side of a :class:`DaqReplayDevice` (a :class:`DaqBackend`)."""
+
+    name: ClassVar[str] = "fake"
+
+    def __init__(self, dev: DaqReplayDevice) -> None:
+        super().__init__()
+        self._dev = dev
+        self._scan = -1
+        self._c0 = 0  # capture column of this scan's index 0
+        self._col = 0  # next column to hand over
+
+    def _open(self, config: DaqConfig) -> float:
+        cap = self._dev.device.capture
+        if tuple(config.names) != tuple(cap.channels):
+            raise ConfigError(
+                f"fake DAQ {self._dev.name}: the capture's channels {cap.channels} are not the "
+                f"configured scan {config.names}"
+            )
+        if abs(config.rate_hz - cap.rate_hz) > 1e-6 * cap.rate_hz:
+            raise ConfigError(
+                f"fake DAQ {self._dev.name}: the capture is at {cap.rate_hz:g} Hz, the "
+                f"configuration asks {config.rate_hz:g} Hz"
+            )
+        self._dev._open()
+        return float(cap.rate_hz)
+
+    def _start(self) -> None:
+        self._scan, self._c0 = self._dev._start_scan()
+        self._col = self._c0
+
+    def _read(
+        self, timeout: float | None
+    ) -> tuple[int, NDArray[np.float64], tuple[float, int] | None]:
+        dev = self._dev
+        cap = dev.device.capture
+        nch = cap.volts.shape[0]
+        empty = (self._col - self._c0, np.empty((nch, 0)), None)
+        wait = 0.05 if timeout is None else float(timeout)
+        n = min(self.config.block_len, cap.n - self._col)
+        if not dev.begun or n <= 0:
+            time.sleep(wait)
+            return empty
+        due = dev.real_time(dev.device.time_of(self._col + n - 1))
+        left = due - time.monotonic()
+        if left > wait:
+            time.sleep(wait)
+            return empty
+        if left > 0:
+            time.sleep(left)
+        why = dev._take(self._scan, self._col, n)
+        if why == "unplugged":
+            raise DeviceError(f"fake DAQ {dev.name}: USB error (device unplugged)")
+        if why is not None:
+            time.sleep(wait)
+            return empty
+        first = self._col
+        self._col += n
+        volts = np.array(cap.volts[:, first : first + n])
+        # when the block reached the host, as a real backend's USB thread stamps it: the last
+        # sample's time plus a USB latency (0.5 ms + exponential 1 ms), however late the
+        # recorder reads it
+        lat = (0.0005 + dev.rng.exponential(0.001)) / dev.speed
+        arrival = round((due + lat) * 1e9)
+        return first - self._c0, volts, (float(first + n - 1 - self._c0), arrival)
+
+    def _stop(self) -> None:
+        pass
+
+    def _close(self) -> None:
+        pass

@@ -18,7 +18,9 @@ optionally followed by a unit, e.g. ``+0036.85 lbf``, lines ended by CR, LF or C
 (:data:`DEFAULT_PATTERN`). Another format is either a regular expression with a group named
 ``value`` (and optionally ``unit``), matched against the whole line, or fixed columns
 (``value_columns``, ``unit_columns``). A line that does not parse is counted (``bad_lines``),
-not returned: the caller keeps every byte in ``/raw`` anyway.
+not returned: the caller keeps every byte in ``/raw`` anyway. At the end of a stream cut by a
+lost link, ``flush(parse=False)`` counts the bytes held since the last line end as a cut line
+(``truncated``) instead of reading ``+003`` of ``+0036.85`` as a value.
 
 Calibration and units
 ---------------------
@@ -323,6 +325,8 @@ class Sy016Stats:
         Readings flagged ``overload``.
     empty_lines : int
         Empty lines (e.g. CR CR); not counted as bad.
+    truncated : int
+        Of the bad lines, lines cut by the end of the stream (``flush(parse=False)``).
     """
 
     bytes: int
@@ -333,6 +337,7 @@ class Sy016Stats:
     overlong: int
     overloads: int
     empty_lines: int
+    truncated: int = 0
 
 
 # --------------------------------------------------------------------------- parser
@@ -373,7 +378,7 @@ class Sy016Parser:
         self._skip_lf = False  # the last chunk ended in CR: a leading LF belongs to it
         self._discard = False  # inside an overlong run
         self._n = dict.fromkeys(
-            ("lines", "readings", "bad", "unit", "overlong", "overloads", "empty"), 0
+            ("lines", "readings", "bad", "unit", "overlong", "overloads", "empty", "truncated"), 0
         )
 
     @property
@@ -394,6 +399,7 @@ class Sy016Parser:
             n["overlong"],
             n["overloads"],
             n["empty"],
+            n["truncated"],
         )
 
     def feed(self, data: bytes | bytearray | memoryview) -> list[Sy016Reading]:
@@ -443,13 +449,27 @@ class Sy016Parser:
         self._offset = base + len(data)
         return out
 
-    def flush(self) -> list[Sy016Reading]:
-        """End of stream: parse a last line that has no line end, if any."""
+    def flush(self, *, parse: bool = True) -> list[Sy016Reading]:
+        """End of stream: parse a last line that has no line end, if any.
+
+        Parameters
+        ----------
+        parse : bool, default True
+            False when the stream was cut (a link lost): the bytes held since the last line
+            end are the start of a line whose end never came (``+003`` of ``+0036.85``), so
+            they are counted as a bad line instead of being read as a value.
+        """
         out: list[Sy016Reading] = []
         if self._buf and not self._discard:
-            r = self._line(bytes(self._buf), self._start, len(self._buf))
-            if r is not None:
-                out.append(r)
+            if not parse:
+                if self._buf.strip(b" \t\x00"):
+                    self._n["lines"] += 1
+                    self._n["truncated"] += 1
+                    self._bad()
+            else:
+                r = self._line(bytes(self._buf), self._start, len(self._buf))
+                if r is not None:
+                    out.append(r)
         self._buf.clear()
         self._discard = False
         self._start = self._offset

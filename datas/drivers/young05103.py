@@ -29,7 +29,13 @@ amplitude if larger) so that noise and hum near zero do not count twice. Each cr
 placed between its two samples with sub-sample interpolation: linear, refined by the exact
 zero of a sine through the two samples at the locally measured frequency (``interpolation=
 "sine"``: linear interpolation of a sine sampled at 2-3 samples per cycle, as at 300 Hz near
-14 m/s, is off by up to 0.4 sample; the sine form is exact for a clean signal).
+14 m/s, is off by up to 0.4 sample; the sine form is exact for a clean signal). The local
+frequency (phase step per sample ``d``) comes from the last 16 crossings, or, below 3 samples
+per cycle, from the samples themselves by linear prediction (``y[k-1] + y[k+1] = 2 cos(d)
+y[k]`` over the 24 samples ending just after the crossing): near Nyquist the zero's place is
+very sensitive to ``d``, and a ``d`` measured from crossings would feed their placement errors
+back. Clean signals at 300 Hz then read within 0.002 m/s up to 14.5 m/s and 0.007 m/s at
+14.6 m/s (99 % of the Nyquist speed).
 
 The crossings give the propeller's phase (one cycle per crossing), interpolated linearly
 between them. The speed of interval ``[t0, t1)`` (0.2 s) is
@@ -114,6 +120,9 @@ FAST_RATE_HZ = 1000.0
 
 _TWO_PI = 2.0 * math.pi
 _HIST = 16  # crossings used to measure the local frequency for the sine interpolation
+_LP_WINDOW = 24  # samples of the linear-prediction frequency estimate near Nyquist
+_LP_PERIOD = 3.0  # below this many samples per cycle, the frequency comes from the samples
+_MAX_D = 0.999 * math.pi  # largest phase step per sample the sine interpolation accepts
 
 
 def _num(name: str, value: object, *, low: float | None = None, strict: bool = False) -> float:
@@ -527,6 +536,7 @@ class Young05103Decoder:
         # speed state
         self._armed = False
         self._tail = np.empty(0)  # raw samples since the last one <= 0, while armed
+        self._recent = np.empty(0)  # the last _LP_WINDOW samples, DC removed (this segment)
         self._hist: deque[float] = deque(maxlen=_HIST)  # refined crossings, newest last
         self._kx: list[float] = []  # phase knots: index, cycles
         self._kp: list[float] = []
@@ -641,6 +651,7 @@ class Young05103Decoder:
         self._seg_start = float(first_index)
         self._armed = False
         self._tail = np.empty(0)
+        self._recent = np.empty(0)
         self._hist.clear()
         self._kx.clear()
         self._kp.clear()
@@ -663,6 +674,10 @@ class Young05103Decoder:
         h = max(c.hysteresis_v, c.hysteresis_fraction * self._amp * self._nyquist_factor())
         nt = self._tail.size
         y = np.concatenate((self._tail, x)) - self._dc
+        # the recent samples, DC removed, for the frequency estimate near Nyquist
+        ext = np.concatenate((self._recent, y[nt:]))
+        ext0 = g0 - self._recent.size  # global index of ext[0]
+        self._recent = ext[-(_LP_WINDOW + max(2, int(self._pmax)) + 2) :]
         if nt:
             y[0] = min(y[0], 0.0)  # it was <= 0 against the previous DC estimate
         base = g0 - nt
@@ -684,7 +699,7 @@ class Young05103Decoder:
             lin = np.clip(-y1 / (y2 - y1), 0.0, 1.0)
             cross = base + jb + lin
             if c.interpolation == "sine":
-                cross = self._refine(base + jb, y1, y2, cross)
+                cross = self._refine(base + jb, y1, y2, cross, ext, ext0)
             for ci in cross.tolist():
                 self._add_crossing(ci)
         self._armed = bool(sff[-1] == -1) if y.size else self._armed
@@ -726,8 +741,17 @@ class Young05103Decoder:
         y1: NDArray[np.float64],
         y2: NDArray[np.float64],
         lin: NDArray[np.float64],
+        ext: NDArray[np.float64],
+        ext0: int,
     ) -> NDArray[np.float64]:
-        """Sine-interpolated crossings: the zero of ``A sin`` through (y1, y2) at the local rate."""
+        """Sine-interpolated crossings: the zero of ``A sin`` through (y1, y2) at the local rate.
+
+        The local rate (phase step per sample ``d``) comes from the previous crossings, or,
+        below :data:`_LP_PERIOD` samples per cycle, from the samples themselves
+        (:meth:`_lp_step`): there the zero's place between two samples is very sensitive to
+        ``d`` (near Nyquist, 0.3 % of error in ``d`` moves a 0.2 s reading by 0.01 m/s), and
+        crossings placed with a ``d`` measured from crossings feed their own errors back.
+        """
         hist = np.fromiter(self._hist, dtype=np.float64, count=len(self._hist))
         nh = hist.size
         xs = np.concatenate((hist, lin))
@@ -738,16 +762,53 @@ class Young05103Decoder:
             return lin
         frac_lin = lin - jb
         frac = frac_lin
+        d_lp: NDArray[np.float64] | None = None
         for _ in range(2):
             prev = xs[np.where(has, i - m, i)]
             per = np.where(has, (xs[i] - prev) / np.maximum(m, 1), np.inf)
             ok = has & (per > 1.0) & (per < self._pmax)
             d = _TWO_PI / np.where(ok, per, 1.0)
-            ok &= (d > 0.02) & (d < 0.97 * math.pi)
+            fast = ok & (per < _LP_PERIOD)
+            if fast.any():
+                if d_lp is None:
+                    d_lp = self._lp_step(jb, ext, ext0)
+                d = np.where(fast & np.isfinite(d_lp), d_lp, d)
+            ok &= (d > 0.02) & (d < _MAX_D)
             th = np.arctan2(-y1 * np.sin(d), y2 - y1 * np.cos(d))
             frac = np.where(ok, np.clip(th / d, 0.0, 1.0), frac_lin)
             xs[nh:] = jb + frac
         return jb + frac
+
+    @staticmethod
+    def _lp_step(
+        jb: NDArray[np.float64], ext: NDArray[np.float64], ext0: int
+    ) -> NDArray[np.float64]:
+        """Phase step per sample, from the :data:`_LP_WINDOW` samples ending after each crossing.
+
+        A sampled sine obeys ``y[k-1] + y[k+1] = 2 cos(d) y[k]`` exactly, whatever its amplitude
+        and phase: ``cos d`` is the least-squares ratio over the window (linear prediction).
+        Exact on a clean signal, unbiased by the crossings' own placement; the window ends at
+        the sample after the crossing, so the estimate does not depend on how the stream was
+        cut into blocks. NaN where fewer than 5 samples of the segment are there.
+        """
+        end = np.clip(jb.astype(np.int64) + 2 - ext0, 0, ext.size)  # exclusive end in ext
+        start = np.maximum(0, end - _LP_WINDOW)
+        out = np.full(jb.size, np.nan)
+        good = end - start >= 5
+        if ext.size < 5 or not good.any():
+            return out
+        mid = ext[1:-1]
+        cp = np.concatenate(([0.0], np.cumsum(mid * (ext[:-2] + ext[2:]))))
+        cq = np.concatenate(([0.0], np.cumsum(2.0 * mid * mid)))
+        # products of the window's inner samples k = start + 1 .. end - 2 (mid[k - 1])
+        a = np.where(good, start, 0)
+        b = np.where(good, end - 2, 0)
+        num = cp[b] - cp[a]
+        den = cq[b] - cq[a]
+        ok = good & (den > 0.0)
+        cd = np.clip(np.where(ok, num / np.where(ok, den, 1.0), 1.0), -1.0, 1.0)
+        out[ok] = np.arccos(cd[ok])
+        return out
 
     def _add_crossing(self, ci: float) -> None:
         self._ncross += 1

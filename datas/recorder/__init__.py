@@ -1,9 +1,11 @@
 """datas.recorder: the acquisition daemon (AIAA 2005-7390's DATAS, Section II.B).
 
-One reader thread per device (:mod:`~datas.recorder.reader`), one writer thread owning the
-flight file (:mod:`~datas.recorder.writer`), a bounded queue between them that never drops
-silently (:mod:`~datas.recorder.items`), GNSS readings stamped with the receivers' GPST and
-everything else with the host clock disciplined to GPST (:mod:`datas.clock`). Configured by a
+One reader thread per device (:mod:`~datas.recorder.reader` for byte streams: the GNSS
+receivers, the SY016 load cell; :mod:`~datas.recorder.daq_reader` for the anemometers' DAQ),
+one writer thread owning the flight file (:mod:`~datas.recorder.writer`), a bounded queue
+between them that never drops silently (:mod:`~datas.recorder.items`), GNSS readings stamped
+with the receivers' GPST and everything else with the host clock disciplined to GPST
+(:mod:`datas.clock`). Configured by a
 ``FIELD.toml`` (:mod:`~datas.recorder.config`), tested by replaying fixture streams
 (:mod:`~datas.recorder.replay`). Command-line handlers in :mod:`~datas.recorder.cli`.
 
@@ -18,6 +20,8 @@ from typing import Any
 
 _EXPORTS = {
     "DEVICE_TYPES": "config",
+    "AnemometerConfig": "config",
+    "DaqDeviceConfig": "config",
     "DeviceConfig": "config",
     "FlightSettings": "config",
     "OutputConfig": "config",
@@ -30,9 +34,11 @@ _EXPORTS = {
     "Recorder": "daemon",
     "RecorderResult": "daemon",
     "RecorderStatus": "daemon",
+    "DaqReader": "daq_reader",
     "LineAdapter": "devices",
     "LineParser": "devices",
     "NovatelAdapter": "devices",
+    "Sy016Adapter": "devices",
     "make_adapter": "devices",
     "OperatorEvent": "events",
     "make_event": "events",
@@ -41,6 +47,8 @@ _EXPORTS = {
     "DeviceSnapshot": "reader",
     "ReplayResult": "replay",
     "compare": "replay",
+    "compare_tension": "replay",
+    "compare_wind": "replay",
     "replay_config": "replay",
     "TimeSource": "timesource",
 }

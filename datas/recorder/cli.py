@@ -237,14 +237,46 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             f"outside them); {d.stamp_errors} stamp errors; {d.bad_frames} bad frames, "
             f"{d.reconnects} reconnects, {d.dropped} dropped"
         )
+    for t in res.tension:
+        mark = "ok" if t.ok else "FAILED"
+        stamps = ""
+        if t.stamp_error_ms is not None:
+            med, p95, worst = t.stamp_error_ms
+            stamps = (
+                f"; stamps vs truth {med:.1f} ms median, {p95:.0f} ms at 95 %, "
+                f"{worst:.0f} ms at most (WLAN bursts)"
+            )
+        value = "" if t.value_error_n is None else f"; values within {t.value_error_n:.3f} N"
+        print(
+            f"  {t.device}: {t.recorded}/{t.expected} tension readings on {t.topic} [{mark}]; "
+            f"{t.missing} missing ({t.affected} hit by faults, {t.missing_outside_outages} "
+            f"outside them), {t.extra} extra; {t.bad_lines} bad lines, {t.overloads} "
+            f"overloads, {t.reconnects} reconnects{stamps}{value}"
+        )
+    for w in res.wind:
+        mark = "ok" if w.ok else "FAILED"
+        err = ""
+        if w.speed_error_mps is not None and w.direction_error_deg is not None:
+            err = (
+                f"; within {w.speed_error_mps:.3f} m/s and {w.direction_error_deg:.2f} deg "
+                "of the truth"
+            )
+        stamp = "" if w.stamp_error_ms is None else f"; stamps {w.stamp_error_ms[0]:.1f} ms median"
+        print(
+            f"  {w.device} {w.height_m:g} m: {w.speeds} speeds, {w.directions} directions "
+            f"[{mark}]; {w.speeds_lost} speeds and {w.directions_lost} directions lost "
+            f"({w.speed_gap_outside_s + w.direction_gap_outside_s:.1f} s outside the "
+            f"outages){err}{stamp}"
+        )
     for o in res.outages:
         lost = sum(b - a for a, b in o.lost)
         resume = "never" if o.resume_s is None else f"resumed after {o.resume_s:.2f} s"
         extra = f", {len(o.corrupted)} frames corrupted" if o.corrupted else ""
+        unit = "scans" if o.device in {w.device for w in res.wind} else "bytes"
         print(
             f"  fault {o.kind} on {o.device} at {o.start_s:.2f} s: {resume} "
             f"({o.resume_s / res.speed if o.resume_s is not None else 0:.2f} s real), "
-            f"{lost} bytes lost{extra}"
+            f"{lost} {unit} lost{extra}"
         )
     print(f"  datas check: {'ok' if res.check_ok else 'FAILED'}; config: {res.config_path}")
     for v in res.violations:
@@ -264,8 +296,9 @@ def add_replay(sub: argparse._SubParsersAction) -> None:
         "replay",
         help="play a fixture's device streams to the recorder and check the flight file",
         description="Serve each device of a fixture (serial ones on ptys, TCP ones on "
-        "127.0.0.1) at its recorded pace, run the recorder against them, and check that the "
-        "flight file holds every GNSS reading of the fixture, stamped in GPST.",
+        "127.0.0.1, DAQ captures behind the DAQ interface) at its recorded pace, run the "
+        "recorder against them, and check that the flight file holds every GNSS position, "
+        "tension reading and wind reading of the fixture, stamped in GPST.",
     )
     p.add_argument("fixture", type=Path, help="a fixture folder (fixture.toml) or a flight file")
     p.add_argument(

@@ -2,13 +2,17 @@
 
 :class:`Recorder` puts together what :mod:`datas.recorder.config` describes::
 
-    devices --> DeviceReader threads --(Outbox)--> bounded queue --> WriterThread --> MCAP file
+    devices --> reader threads --(Outbox)--> bounded queue --> WriterThread --> MCAP file
                      |   ^                                              |
                      |   '-- GNSS arrivals --> GpstClock --HostStamper--'
                      '-- /raw/<device>, positions, host-stamped readings, replies
 
 * GNSS positions are stamped with the receiver's GPST; every GNSS log with a valid time
   teaches the clock (:class:`~datas.clock.GpstClock`) host -> GPST, per path.
+* Byte devices (GNSS receivers, the SY016 load cell) have a
+  :class:`~datas.recorder.reader.DeviceReader`; an analog DAQ (the anemometers) a
+  :class:`~datas.recorder.daq_reader.DaqReader`: same link loop (watchdog, reconnection with
+  back-off), its samples timed by the DAQ's own clock fitted to the block arrivals.
 * Raw bytes, diagnostics, operator events and host-stamped readings are stamped by the clock
   (:class:`~datas.clock.HostStamper`): held until it locks, never dropped.
 * ``/diagnostics/<device>`` every ``diagnostics_period_s`` (1 Hz), the ``datas.time`` record
@@ -48,6 +52,7 @@ from datas.errors import DatasError
 from datas.flight import FlightInfo, FlightWriter, TimeInfo
 from datas.gpstime import gpst_ns_to_utc, leap_seconds_at_gpst, utc_to_gpst_ns
 from datas.recorder.config import RecorderConfig
+from datas.recorder.daq_reader import DaqFactory, DaqReader
 from datas.recorder.events import (
     SPOOL_NAME,
     EventSpool,
@@ -57,7 +62,7 @@ from datas.recorder.events import (
     write_lock,
 )
 from datas.recorder.items import HOST, STOP, Item, Outbox
-from datas.recorder.reader import DeviceReader, DeviceSnapshot, Opener
+from datas.recorder.reader import DeviceReader, DeviceSnapshot, LinkReader, Opener
 from datas.recorder.timesource import TimeSource
 from datas.recorder.writer import StampStats, WriterThread
 
@@ -153,6 +158,9 @@ class Recorder:
         Host clocks; default ``TimeSource(config.recorder.time_scale)``.
     opener : callable, optional
         ``opener(url, baud) -> Transport`` (default: pyserial URLs).
+    daq_factory : callable, optional
+        ``daq_factory(device_config) -> DaqBackend`` for ``daq`` devices (default: the backend
+        the device names, :func:`datas.recorder.daq_reader.default_daq_factory`).
     log : logging.Logger, optional
         Default ``logging.getLogger("datas.recorder")``; no handler is installed.
     sink_factory : callable, optional
@@ -167,10 +175,12 @@ class Recorder:
         overwrite: bool = False,
         time_source: TimeSource | None = None,
         opener: Opener | None = None,
+        daq_factory: DaqFactory | None = None,
         log: logging.Logger | None = None,
         sink_factory: Callable[..., FlightWriter] | None = None,
     ) -> None:
         self.config = config
+        self._daq_factory = daq_factory
         self._ts = time_source or TimeSource(config.recorder.time_scale)
         self._log = log or logging.getLogger("datas.recorder")
         self._opener = opener
@@ -196,7 +206,7 @@ class Recorder:
                     path=None if d.clock_path == ref else d.clock_path,
                     device_latency_ns=round(d.device_latency_ms * 1e6),
                 )
-        self._readers: list[DeviceReader] = []
+        self._readers: list[LinkReader] = []
         self._outboxes: list[Outbox] = []
         self._writer: WriterThread | None = None
         self._sink: FlightWriter | None = None
@@ -229,7 +239,7 @@ class Recorder:
         return self._ts
 
     @property
-    def readers(self) -> tuple[DeviceReader, ...]:
+    def readers(self) -> tuple[LinkReader, ...]:
         return tuple(self._readers)
 
     def start(self) -> None:
@@ -292,8 +302,19 @@ class Recorder:
         for d in cfg.devices:
             outbox = Outbox(self._queue, d.name, cfg.recorder.backlog_limit, self._log)
             self._outboxes.append(outbox)
-            self._readers.append(
-                DeviceReader(
+            reader: LinkReader
+            if d.type == "daq":
+                reader = DaqReader(
+                    d,
+                    outbox,
+                    self._clock,
+                    self._wall,
+                    time_source=self._ts,
+                    log=self._log,
+                    factory=self._daq_factory,
+                )
+            else:
+                reader = DeviceReader(
                     d,
                     outbox,
                     self._clock,
@@ -303,7 +324,7 @@ class Recorder:
                     log=self._log,
                     opener=self._opener,
                 )
-            )
+            self._readers.append(reader)
         self._started = True
         self._writer.start()
         for r in self._readers:

@@ -11,11 +11,14 @@ arrival of that byte):
   stamped by the disciplined host clock;
 * :class:`Reply` - a reply to a start-up command (``<OK``, ``<ERROR:...``).
 
-Adapters are pure like the parsers they wrap (no thread, no clock). Two device types exist:
-``novatel`` (:class:`NovatelAdapter`, on :class:`datas.drivers.novatel.NovatelParser`) and
-``line`` (:class:`LineAdapter`, the example hook for host-stamped instruments: one reading per
-text line, the first number in it scaled into one payload field). The next instruments add
-their parser in ``datas/drivers/`` and an adapter here, keyed in :func:`make_adapter`.
+Adapters are pure like the parsers they wrap (no thread, no clock). Byte device types:
+``novatel`` (:class:`NovatelAdapter`, on :class:`datas.drivers.novatel.NovatelParser`),
+``sy016`` (:class:`Sy016Adapter`, the load cell's conditioner, on
+:class:`datas.drivers.sy016.Sy016Parser`) and ``line`` (:class:`LineAdapter`, the example hook
+for host-stamped instruments: one reading per text line, the first number in it scaled into
+one payload field). Other instruments add their parser in ``datas/drivers/`` and an adapter
+here, keyed in :func:`make_adapter`. (A ``daq`` device is no byte stream: its reader is
+:mod:`datas.recorder.daq_reader`.)
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeAlias
 
 from datas.drivers.novatel import NovatelMessage, NovatelParser, NovatelPosition, NovatelResponse
+from datas.drivers.sy016 import Sy016Config, Sy016Parser, Sy016Reading
 from datas.errors import ConfigError
 from datas.gpstime import week_tow_to_gpst_ns
 from datas.recorder.config import DeviceConfig
@@ -39,6 +43,7 @@ __all__ = [
     "LineParser",
     "NovatelAdapter",
     "Reply",
+    "Sy016Adapter",
     "TextLine",
     "VALID_TIME_STATUS",
     "make_adapter",
@@ -377,6 +382,106 @@ class LineAdapter:
         return out
 
 
+# --------------------------------------------------------------------------- SY016
+
+
+class Sy016Adapter:
+    """The load cell's SY016 conditioner (:class:`~datas.drivers.sy016.Sy016Parser`).
+
+    Each line read becomes a ``datas.Tension`` reading: ``tension_n`` (calibrated, in
+    newtons), ``raw`` (the line as sent), and flags beyond the contract's fields:
+    ``overload`` (above the cell's capacity: flagged, never clipped),
+    ``beyond_safe_overload``, ``extrapolated`` (outside a calibration table). Lines that do
+    not parse (or carry another unit), lines cut by a lost link and a connection's first line
+    when it is the tail of a line (:meth:`_screen`) are counted in :attr:`bad_frames`; their
+    bytes are on ``/raw/<device>`` like every other byte.
+
+    Parameters
+    ----------
+    config : Sy016Config, optional
+        Line format, unit, calibration and capacity.
+
+    Examples
+    --------
+    >>> a = Sy016Adapter()  # connected in the middle of a line: its tail is no reading
+    >>> [(r.payload["raw"], round(r.payload["tension_n"], 2))
+    ...  for r in a.feed(b"7.10 lbf\\r\\n+0036.85 lbf\\r\\n+0090.")]
+    [('+0036.85 lbf', 163.92)]
+    >>> r = a.feed(b"00 lbf\\r\\nERR 7\\r\\n")  # over capacity: flagged; garbage: counted
+    >>> round(r[0].payload["tension_n"], 2), r[0].payload["overload"], a.messages, a.bad_frames
+    (400.34, True, 2, 2)
+    """
+
+    checks_replies = False
+
+    def __init__(self, config: Sy016Config | None = None) -> None:
+        self._parser = Sy016Parser(config)
+        self._first: Sy016Reading | None = None  # the session's first line, held
+        self._seen = False
+        self._cut = 0
+
+    @property
+    def parser(self) -> Sy016Parser:
+        return self._parser
+
+    def feed(self, data: bytes) -> list[Decoded]:
+        return self._convert(self._screen(self._parser.feed(data)))
+
+    def flush(self) -> list[Decoded]:
+        # the link was lost: a line without its end is cut, not a reading (counted bad)
+        held = self._screen(self._parser.flush(parse=False))
+        if self._first is not None:
+            held.append(self._first)
+            self._first = None
+        return self._convert(held)
+
+    def _screen(self, readings: list[Sy016Reading]) -> list[Sy016Reading]:
+        """Hold a connection's first line until the next: shorter, it was cut, not a reading.
+
+        A connection (a SeriaLan's TCP link reopened) may begin in the middle of a line: its
+        tail (``7.10 lbf`` of ``+0037.10 lbf``) parses, but is not the reading sent. The SY016's
+        lines have a fixed width, so the first line is kept only if it is not shorter than
+        the one after it; otherwise it is counted as a bad line.
+        """
+        if self._seen or not readings:
+            return readings
+        if self._first is None:
+            self._first, readings = readings[0], readings[1:]
+            if not readings:
+                return []
+        self._seen = True
+        first, self._first = self._first, None
+        if first.nbytes < readings[0].nbytes:
+            self._cut += 1
+            return readings
+        return [first, *readings]
+
+    @property
+    def messages(self) -> int:
+        return self._parser.stats.readings - self._cut - (self._first is not None)
+
+    @property
+    def bad_frames(self) -> int:
+        return self._parser.stats.bad_lines + self._cut
+
+    @property
+    def overloads(self) -> int:
+        return self._parser.stats.overloads
+
+    def _convert(self, readings: list[Any]) -> list[Decoded]:
+        out: list[Decoded] = []
+        for r in readings:
+            payload: dict[str, Any] = r.payload()
+            payload["overload"] = r.overload
+            if r.beyond_safe_overload:
+                payload["beyond_safe_overload"] = True
+            if r.extrapolated:
+                payload["extrapolated"] = True
+            flag = " OVERLOAD" if r.overload else ""
+            out.append(HostReading(r.offset, payload, f"{r.tension_n:.1f} N{flag}"))
+        return out
+
+
 def make_adapter(cfg: DeviceConfig) -> DeviceAdapter:
     """A new adapter for a device (one per connection: a reconnection restarts the stream).
 
@@ -397,4 +502,6 @@ def make_adapter(cfg: DeviceConfig) -> DeviceAdapter:
             raw_field=cfg.raw_field,
             constants=dict(cfg.constants),
         )
-    raise ConfigError(f"devices.{cfg.name}.type: unknown device type {cfg.type!r}")
+    if cfg.type == "sy016":
+        return Sy016Adapter(cfg.loadcell)
+    raise ConfigError(f"devices.{cfg.name}.type: {cfg.type!r} is not a byte-stream device type")

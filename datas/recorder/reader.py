@@ -31,6 +31,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from datas.clock import GpstClock, HostWallClock, first_byte_ns
 from datas.drivers.transport import LinkLostError, Transport, open_transport
@@ -47,7 +48,7 @@ from datas.recorder.devices import (
 from datas.recorder.items import HOST, Item, Outbox
 from datas.recorder.timesource import TimeSource
 
-__all__ = ["DeviceReader", "DeviceSnapshot", "Opener"]
+__all__ = ["DeviceReader", "DeviceSnapshot", "LinkReader", "Opener"]
 
 #: Opens a device: ``opener(url, baud) -> Transport``.
 Opener = Callable[[str, int], Transport]
@@ -143,8 +144,210 @@ class _ChunkLog:
         return end, host, wall
 
 
-class DeviceReader:
-    """The reader thread of one device.
+class LinkReader:
+    """The common part of a device's reader thread: the link's life, its counters, its snapshot.
+
+    The loop (:meth:`_loop`) opens the device (:meth:`_connect`), runs a session on it
+    (:meth:`_session`) until the link is lost, goes silent past ``watchdog_s`` or the reader
+    is stopped, closes it, and opens it again after a back-off doubling from
+    ``reconnect_min_s`` to ``reconnect_max_s`` (reset once a session brought data). Gaps and
+    reconnections are counted, timed and logged. Subclasses: :class:`DeviceReader` (byte
+    streams) and :class:`datas.recorder.daq_reader.DaqReader` (an analog DAQ).
+
+    Parameters
+    ----------
+    cfg : DeviceConfig
+        The device.
+    outbox : Outbox
+        Its side of the writer queue.
+    time_source : TimeSource
+        Host clocks (scaled in replays).
+    log : logging.Logger
+        Where connections, gaps and errors are logged.
+    """
+
+    def __init__(
+        self,
+        cfg: DeviceConfig,
+        outbox: Outbox,
+        *,
+        time_source: TimeSource,
+        log: logging.Logger,
+    ) -> None:
+        self.cfg = cfg
+        self._outbox = outbox
+        self._ts = time_source
+        self._log = log
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"datas-reader-{cfg.name}")
+        self._lock = threading.Lock()
+        # counters (written by the thread, read by snapshot() under the lock)
+        self._connected = False
+        self._bytes = 0
+        self._reconnects = 0
+        self._last_value = ""
+        self._text = "not opened yet"
+        self._last_gap_ns: int | None = None
+        self._lost_at: int | None = None
+        self._command_failures = 0
+        self._rate: deque[int] = deque()
+        self.error: BaseException | None = None
+        self.sessions = 0
+
+    # ---------------------------------------------------------------- control
+
+    def start(self) -> None:
+        """Start the thread."""
+        self._thread.start()
+
+    def request_stop(self) -> None:
+        """Ask the thread to end (it closes its link and hands over its backlog)."""
+        self._stop.set()
+
+    def join(self, timeout: float | None = None) -> bool:
+        """Wait for the thread; True if it ended."""
+        self._thread.join(timeout)
+        return not self._thread.is_alive()
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def _counts(self) -> tuple[int, int]:
+        """(messages, bad frames) of all sessions so far; called under the lock."""
+        raise NotImplementedError
+
+    def snapshot(self) -> DeviceSnapshot:
+        """The device's counters now."""
+        now = self._ts.monotonic_ns()
+        with self._lock:
+            messages, bad = self._counts()
+            rate = self._rate
+            while rate and rate[0] < now - _RATE_WINDOW_NS:
+                rate.popleft()
+            return DeviceSnapshot(
+                name=self.cfg.name,
+                type=self.cfg.type,
+                url=self.cfg.url,
+                connected=self._connected,
+                bytes=self._bytes,
+                messages=messages,
+                bad_frames=bad,
+                reconnects=self._reconnects,
+                dropped=self._outbox.dropped,
+                backlog=self._outbox.backlog,
+                rate_hz=len(rate) / (_RATE_WINDOW_NS / _NS),
+                last_value=self._last_value,
+                text=self._text,
+                last_gap_s=None if self._last_gap_ns is None else self._last_gap_ns / _NS,
+                gap_s=None if self._lost_at is None else (now - self._lost_at) / _NS,
+                command_failures=self._command_failures,
+                error=None if self.error is None else f"{type(self.error).__name__}: {self.error}",
+            )
+
+    # ---------------------------------------------------------------- the loop
+
+    def _set(self, **kw: object) -> None:
+        with self._lock:
+            for k, v in kw.items():
+                setattr(self, "_" + k, v)
+
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as e:  # noqa: BLE001 - kept, logged and reported, never lost
+            self.error = e
+            self._log.exception("%s: reader thread failed", self.cfg.name)
+            self._set(connected=False, text=f"reader failed: {type(e).__name__}: {e}")
+        finally:
+            self._outbox.close(timeout=10.0)
+
+    def _connect(self) -> Any:
+        """Open the device; raise DatasError or OSError if it cannot be."""
+        raise NotImplementedError
+
+    def _disconnect(self, link: Any) -> None:
+        """Close what :meth:`_connect` opened (idempotent)."""
+        raise NotImplementedError
+
+    def _session(self, link: Any) -> tuple[str | None, bool, int]:
+        """Run one connection: (why it ended, None when stopped; data came; last data, host ns)."""
+        raise NotImplementedError
+
+    def _end_session(self) -> None:
+        """Fold the session's counters into the totals."""
+
+    def _finished(self) -> bool:
+        """Whether there is nothing more to read (a replayed capture played out)."""
+        return False
+
+    def _loop(self) -> None:
+        cfg = self.cfg
+        backoff = cfg.reconnect_min_s
+        self._lost_at = self._ts.monotonic_ns()
+        first = True
+        while not self._stop.is_set():
+            try:
+                link = self._connect()
+            except (DatasError, OSError) as e:
+                self._set(connected=False, text=str(e))
+                if first:
+                    self._log.warning("%s: %s", cfg.name, e)
+                    first = False
+                self._outbox.drain()
+                if self._ts.sleep(backoff, self._stop):
+                    break
+                backoff = min(2 * backoff, cfg.reconnect_max_s)
+                continue
+            now = self._ts.monotonic_ns()
+            gap_ns = now - self._lost_at if self._lost_at is not None else None
+            self.sessions += 1
+            if self.sessions > 1:
+                with self._lock:
+                    self._reconnects += 1
+                    self._last_gap_ns = gap_ns
+                text = f"reconnected after a {(gap_ns or 0) / _NS:.2f} s gap"
+                self._log.warning("%s: %s (%s)", cfg.name, text, cfg.url)
+            else:
+                text = "connected"
+                self._log.info("%s: connected to %s", cfg.name, cfg.url)
+            self._set(connected=True, text=text, lost_at=None)
+            first = True
+            try:
+                reason, got_data, last_data = self._session(link)
+            finally:
+                self._disconnect(link)
+            self._end_session()
+            if got_data:
+                backoff = cfg.reconnect_min_s
+            if reason is None:  # stopped
+                self._set(connected=False)
+                break
+            # the gap runs from the last data read (a silent link was dead before the watchdog)
+            lost = last_data if got_data else self._ts.monotonic_ns()
+            self._set(connected=False, text=f"link lost: {reason}", lost_at=lost)
+            if self._finished():
+                self._log.info("%s: %s", cfg.name, reason)
+                self._set(text=reason)
+                self._stop.wait()
+                break
+            self._log.warning("%s: link lost: %s; reopening %s", cfg.name, reason, cfg.url)
+            if self._ts.sleep(backoff, self._stop):
+                break
+            backoff = min(2 * backoff, cfg.reconnect_max_s)
+
+    def _counted(self, now: int, summary: str | None) -> None:
+        with self._lock:
+            rate = self._rate
+            rate.append(now)
+            while rate[0] < now - _RATE_WINDOW_NS:
+                rate.popleft()
+            if summary is not None:
+                self._last_value = summary
+
+
+class DeviceReader(LinkReader):
+    """The reader thread of one byte-stream device (serial port, TCP socket).
 
     Parameters
     ----------
@@ -178,148 +381,29 @@ class DeviceReader:
         log: logging.Logger,
         opener: Opener | None = None,
     ) -> None:
-        self.cfg = cfg
-        self._outbox = outbox
+        super().__init__(cfg, outbox, time_source=time_source, log=log)
         self._clock = clock
         self._wall = wall
         self._path = None if cfg.clock_path == reference_path else cfg.clock_path
-        self._ts = time_source
-        self._log = log
         self._open = opener or _default_opener
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name=f"datas-reader-{cfg.name}")
-        self._lock = threading.Lock()
         self._raw_topic = f"/raw/{cfg.name}"
         self._host_key = f"device:{cfg.name}"
-        # counters (written by the thread, read by snapshot() under the lock)
-        self._connected = False
-        self._bytes = 0
         self._messages_done = 0  # of finished sessions
         self._bad_done = 0
         self._adapter: DeviceAdapter | None = None
-        self._reconnects = 0
-        self._last_value = ""
-        self._text = "not opened yet"
-        self._last_gap_ns: int | None = None
-        self._lost_at: int | None = None
-        self._command_failures = 0
-        self._rate: deque[int] = deque()
-        self.error: BaseException | None = None
-        self.sessions = 0
 
-    # ---------------------------------------------------------------- control
+    def _counts(self) -> tuple[int, int]:
+        a = self._adapter
+        return (
+            self._messages_done + (a.messages if a else 0),
+            self._bad_done + (a.bad_frames if a else 0),
+        )
 
-    def start(self) -> None:
-        """Start the thread."""
-        self._thread.start()
+    def _connect(self) -> Transport:
+        return self._open(self.cfg.url, self.cfg.baud)
 
-    def request_stop(self) -> None:
-        """Ask the thread to end (it closes its link and hands over its backlog)."""
-        self._stop.set()
-
-    def join(self, timeout: float | None = None) -> bool:
-        """Wait for the thread; True if it ended."""
-        self._thread.join(timeout)
-        return not self._thread.is_alive()
-
-    @property
-    def alive(self) -> bool:
-        return self._thread.is_alive()
-
-    def snapshot(self) -> DeviceSnapshot:
-        """The device's counters now."""
-        now = self._ts.monotonic_ns()
-        with self._lock:
-            a = self._adapter
-            rate = self._rate
-            while rate and rate[0] < now - _RATE_WINDOW_NS:
-                rate.popleft()
-            return DeviceSnapshot(
-                name=self.cfg.name,
-                type=self.cfg.type,
-                url=self.cfg.url,
-                connected=self._connected,
-                bytes=self._bytes,
-                messages=self._messages_done + (a.messages if a else 0),
-                bad_frames=self._bad_done + (a.bad_frames if a else 0),
-                reconnects=self._reconnects,
-                dropped=self._outbox.dropped,
-                backlog=self._outbox.backlog,
-                rate_hz=len(rate) / (_RATE_WINDOW_NS / _NS),
-                last_value=self._last_value,
-                text=self._text,
-                last_gap_s=None if self._last_gap_ns is None else self._last_gap_ns / _NS,
-                gap_s=None if self._lost_at is None else (now - self._lost_at) / _NS,
-                command_failures=self._command_failures,
-                error=None if self.error is None else f"{type(self.error).__name__}: {self.error}",
-            )
-
-    # ---------------------------------------------------------------- the loop
-
-    def _set(self, **kw: object) -> None:
-        with self._lock:
-            for k, v in kw.items():
-                setattr(self, "_" + k, v)
-
-    def _run(self) -> None:
-        try:
-            self._loop()
-        except BaseException as e:  # noqa: BLE001 - kept, logged and reported, never lost
-            self.error = e
-            self._log.exception("%s: reader thread failed", self.cfg.name)
-            self._set(connected=False, text=f"reader failed: {type(e).__name__}: {e}")
-        finally:
-            self._outbox.close(timeout=10.0)
-
-    def _loop(self) -> None:
-        cfg = self.cfg
-        backoff = cfg.reconnect_min_s
-        self._lost_at = self._ts.monotonic_ns()
-        first = True
-        while not self._stop.is_set():
-            try:
-                transport = self._open(cfg.url, cfg.baud)
-            except (DatasError, OSError) as e:
-                self._set(connected=False, text=str(e))
-                if first:
-                    self._log.warning("%s: %s", cfg.name, e)
-                    first = False
-                self._outbox.drain()
-                if self._ts.sleep(backoff, self._stop):
-                    break
-                backoff = min(2 * backoff, cfg.reconnect_max_s)
-                continue
-            now = self._ts.monotonic_ns()
-            gap_ns = now - self._lost_at if self._lost_at is not None else None
-            self.sessions += 1
-            if self.sessions > 1:
-                with self._lock:
-                    self._reconnects += 1
-                    self._last_gap_ns = gap_ns
-                text = f"reconnected after a {gap_ns / _NS:.2f} s gap"
-                self._log.warning("%s: %s (%s)", cfg.name, text, cfg.url)
-            else:
-                text = "connected"
-                self._log.info("%s: connected to %s", cfg.name, cfg.url)
-            self._set(connected=True, text=text, lost_at=None)
-            first = True
-            try:
-                reason, got_data, last_data = self._session(transport)
-            finally:
-                transport.close()
-            self._end_session()
-            if got_data:
-                backoff = cfg.reconnect_min_s
-            if reason is None:  # stopped
-                self._set(connected=False)
-                break
-            # the gap runs from the last byte read (a silent link was dead before the watchdog)
-            lost = last_data if got_data else self._ts.monotonic_ns()
-            self._set(connected=False, text=f"link lost: {reason}", lost_at=lost)
-            self._log.warning("%s: link lost: %s; reopening %s", cfg.name, reason, cfg.url)
-            if self._ts.sleep(backoff, self._stop):
-                break
-            backoff = min(2 * backoff, cfg.reconnect_max_s)
+    def _disconnect(self, link: Transport) -> None:
+        link.close()
 
     def _end_session(self) -> None:
         a = self._adapter
@@ -456,12 +540,3 @@ class DeviceReader:
             self._outbox.put(Item(cfg.topic, cfg.schema, item.payload, first, wall,
                                   self._host_key))  # fmt: skip
             self._counted(now, item.summary)
-
-    def _counted(self, now: int, summary: str | None) -> None:
-        with self._lock:
-            rate = self._rate
-            rate.append(now)
-            while rate[0] < now - _RATE_WINDOW_NS:
-                rate.popleft()
-            if summary is not None:
-                self._last_value = summary

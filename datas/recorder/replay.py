@@ -10,16 +10,25 @@ generated configuration (:func:`replay_config`, also written beside the output a
 host clock runs ``speed`` times fast (:class:`~datas.recorder.timesource.TimeSource`), so
 that stamps, watchdogs and back-off keep the fixture's own timing.
 
+A fixture's analog DAQ (the anemometers' voltage capture) is served by
+:class:`~datas.drivers.fake.DaqReplayDevice` behind the recorder's DAQ backend interface (the
+recorder's ``daq_factory``), on the same timeline.
+
 Afterwards, :func:`compare` reads the flight file and matches it against the fixture's own
 frames: every GNSS position of the fixture must be in it, stamped with its receiver GPST,
 except those whose bytes were lost or corrupted by an injected fault (each
-:class:`~datas.drivers.fake.Outage` lists the exact byte ranges).
+:class:`~datas.drivers.fake.Outage` lists the exact byte ranges). Likewise every SY016 line
+of a load cell (:func:`compare_tension`), and the anemometers' wind readings must cover the
+capture except inside the outages (:func:`compare_wind`); with the generator's truth in the
+fixture (``[truth]``), stamps and values are checked against it too.
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import logging
+import math
 import shutil
 import tempfile
 import threading
@@ -31,10 +40,18 @@ from typing import Any
 
 import numpy as np
 
-from datas.drivers.fake import Fault, Outage, PtyDevice, ReplayDevice, TcpDevice
+from datas.drivers.fake import (
+    DaqReplayDevice,
+    Fault,
+    Outage,
+    PtyDevice,
+    ReplayDevice,
+    TcpDevice,
+)
 from datas.drivers.novatel import NovatelParser, NovatelPosition
+from datas.drivers.sy016 import Sy016Config, Sy016Parser, Sy016Reading
 from datas.errors import ConfigError, DatasError
-from datas.fixtures_format import Fixture, FixtureDevice, load_fixture
+from datas.fixtures_format import Fixture, FixtureDaq, FixtureDevice, load_fixture
 from datas.flight import check_flight, iter_raw_messages
 from datas.gpstime import GPS_EPOCH_POSIX_NS, week_tow_to_gpst_ns
 from datas.recorder._constants import DEFAULT_FAULTS
@@ -45,7 +62,13 @@ __all__ = [
     "DEFAULT_FAULTS",
     "DeviceComparison",
     "ReplayResult",
+    "TensionComparison",
+    "WindComparison",
     "compare",
+    "compare_tension",
+    "compare_wind",
+    "daq_stamp_errors_ms",
+    "expected_lines",
     "expected_positions",
     "replay",
     "replay_config",
@@ -102,6 +125,116 @@ class DeviceComparison:
 
 
 @dataclass(frozen=True)
+class TensionComparison:
+    """A load cell's readings: the fixture's SY016 lines vs the flight file.
+
+    Attributes
+    ----------
+    device, topic : str
+    expected : int
+        Readings in the fixture's stream (lines that parse).
+    recorded : int
+        Readings on the topic in the flight file.
+    affected : int
+        Fixture readings whose bytes a fault lost.
+    missing, missing_outside_outages : int
+        Fixture readings not recorded; of those, readings no fault touched (must be 0).
+    extra : int
+        Recorded readings that are not lines of the fixture (must be 0).
+    bad_lines : int
+        The device's bad frames (unparseable lines, lines cut by a lost link).
+    overloads : int
+        Recorded readings flagged over the cell's capacity.
+    reconnects : int
+    stamp_error_ms : tuple of float or None
+        Recorded stamp minus the truth (the conditioner's sample), ms: median, 95th
+        percentile and largest of the absolute error (None without truth).
+    late_ms : float or None
+        Largest lateness (stamp - truth), ms: lines held in a WLAN stall and released in a
+        burst are stamped late by the stall (their arrival is all the host sees).
+    value_error_n : float or None
+        Largest ``|tension_n - truth|``, N (the SY016's 0.01 lbf steps: 0.022 N at most).
+    """
+
+    device: str
+    topic: str
+    expected: int
+    recorded: int
+    affected: int
+    missing: int
+    missing_outside_outages: int
+    extra: int
+    bad_lines: int
+    overloads: int
+    reconnects: int
+    stamp_error_ms: tuple[float, float, float] | None = None
+    late_ms: float | None = None
+    value_error_n: float | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.missing_outside_outages == 0 and self.extra == 0
+
+
+@dataclass(frozen=True)
+class WindComparison:
+    """One anemometer's readings vs the capture: coverage, and errors against the truth.
+
+    A reading covers its interval (0.2 s of speed, 2 s of direction) around its stamp. The
+    capture's span (less two intervals at each end: the decoder's start and its lookahead)
+    must be covered except near the outages (the columns a fault lost, widened by two
+    intervals).
+
+    Attributes
+    ----------
+    device : str
+    height_m : float
+    speeds, directions : int
+        Readings recorded.
+    speed_gap_s, direction_gap_s : float
+        Fixture time of the span not covered.
+    speed_gap_outside_s, direction_gap_outside_s : float
+        Of it, time away from every outage (must be 0).
+    speed_error_mps, direction_error_deg : float or None
+        Largest error against the fixture's truth (interval means), None without truth.
+    stamp_error_ms : tuple of float or None
+        Speed readings' stamps minus the truth of their interval's centre, ms: median, 95th
+        percentile and largest of the absolute error.
+    """
+
+    device: str
+    height_m: float
+    speeds: int
+    directions: int
+    speed_gap_s: float
+    speed_gap_outside_s: float
+    direction_gap_s: float
+    direction_gap_outside_s: float
+    speed_error_mps: float | None = None
+    direction_error_deg: float | None = None
+    stamp_error_ms: tuple[float, float, float] | None = None
+
+    @property
+    def ok(self) -> bool:
+        return (
+            self.speed_gap_outside_s < 1e-6
+            and self.direction_gap_outside_s < 1e-6
+            and self.speeds > 0
+            and self.directions > 0
+        )
+
+    @property
+    def speeds_lost(self) -> int:
+        """Speed readings (0.2 s) the gaps amount to."""
+        return round(self.speed_gap_s / 0.2)
+
+    @property
+    def directions_lost(self) -> int:
+        """Direction readings (2 s) the gaps amount to."""
+        return round(self.direction_gap_s / 2.0)
+
+
+@dataclass(frozen=True)
 class ReplayResult:
     """What :func:`replay` did.
 
@@ -121,6 +254,10 @@ class ReplayResult:
     recorder : RecorderResult
     wall_s : float
         Real seconds the replay took.
+    tension : tuple of TensionComparison
+        The load cells (``sy016`` devices).
+    wind : tuple of WindComparison
+        The anemometers of the DAQs.
     """
 
     flight: Path
@@ -133,10 +270,16 @@ class ReplayResult:
     violations: tuple[str, ...]
     recorder: RecorderResult
     wall_s: float
+    tension: tuple[TensionComparison, ...] = ()
+    wind: tuple[WindComparison, ...] = ()
 
     @property
     def ok(self) -> bool:
-        return self.check_ok and all(d.ok for d in self.devices) and not self.recorder.errors
+        return (
+            self.check_ok
+            and all(d.ok for d in (*self.devices, *self.tension, *self.wind))
+            and not self.recorder.errors
+        )
 
 
 def expected_positions(dev: FixtureDevice) -> list[NovatelPosition]:
@@ -177,6 +320,18 @@ def replay_config(
         t.setdefault("reconnect_min_s", 0.5)
         t.setdefault("reconnect_max_s", 4.0)
         devices[d.name] = t
+    for q in fixture.daqs:
+        t = {k: (list(v) if isinstance(v, tuple) else v) for k, v in q.recorder.items()}
+        t["type"] = "daq"
+        t["backend"] = "fake"  # what the replay serves (datas.drivers.fake.DaqReplayDevice)
+        t.pop("capture", None)
+        t.pop("device", None)
+        t["rate_hz"] = q.rate_hz
+        block = float(t.get("block_s", 0.1))
+        t["watchdog_s"] = max(float(t.get("watchdog_s", max(10 * block, 2.0))), 0.5 * speed)
+        t.setdefault("reconnect_min_s", 0.5)
+        t.setdefault("reconnect_max_s", 4.0)
+        devices[q.name] = t
     doc = {
         "flight": {
             "name": fixture.flight.get("name", fixture.name),
@@ -217,7 +372,7 @@ def start_devices(
     *,
     speed: float = 1.0,
     faults: Iterable[Fault] = (),
-) -> dict[str, ReplayDevice]:
+) -> dict[str, ReplayDevice | DaqReplayDevice]:
     """Serve every device of a fixture (started; not yet playing: see ``ReplayDevice.begin``).
 
     Raises
@@ -226,14 +381,16 @@ def start_devices(
         A fault names an unknown device, or one that cannot have it.
     """
     faults = tuple(faults)
-    names = {d.name for d in fixture.devices}
+    names = set(fixture.names)
     for f in faults:
         if f.device not in names:
             raise ConfigError(
                 f"fault {f}: the fixture has no device {f.device!r} ({', '.join(sorted(names))})"
             )
-    out: dict[str, ReplayDevice] = {}
+    out: dict[str, ReplayDevice | DaqReplayDevice] = {}
     try:
+        for q in fixture.daqs:
+            out[q.name] = DaqReplayDevice(q, speed=speed, faults=faults)
         for d in fixture.devices:
             dev: ReplayDevice
             if d.kind == "serial":
@@ -250,7 +407,7 @@ def start_devices(
 
 
 def replay(
-    fixture_path: str | Path,
+    fixture_path: str | Path | Fixture,
     output: str | Path,
     *,
     speed: float = 1.0,
@@ -266,8 +423,9 @@ def replay(
 
     Parameters
     ----------
-    fixture_path : str or Path
-        A fixture folder, or a flight file whose ``/raw/*`` topics to replay.
+    fixture_path : str, Path or Fixture
+        A fixture folder, or a flight file whose ``/raw/*`` topics to replay (or a fixture
+        already read, e.g. an :func:`~datas.fixtures_format.excerpt`).
     output : str or Path
         The flight file to write (replaced if it exists); the generated configuration goes
         beside it (``NAME.replay.toml``).
@@ -300,12 +458,12 @@ def replay(
     if not (speed > 0 and speed <= 1000):
         raise ConfigError(f"--speed must be > 0 and <= 1000, got {speed!r}")
     t_start = time.monotonic()
-    fixture = load_fixture(fixture_path)
+    fixture = fixture_path if isinstance(fixture_path, Fixture) else load_fixture(fixture_path)
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     workdir = Path(tempfile.mkdtemp(prefix="datas-replay-"))
     stop = stop or threading.Event()
-    devices: dict[str, ReplayDevice] = {}
+    devices: dict[str, ReplayDevice | DaqReplayDevice] = {}
     recorder: Recorder | None = None
     try:
         devices = start_devices(fixture, workdir, speed=speed, faults=faults)
@@ -314,7 +472,12 @@ def replay(
         config_path.write_text(
             dump_config(cfg, header=f"generated by datas replay {fixture.name} --speed {speed:g}")
         )
-        recorder = Recorder(cfg, output=output, overwrite=True, log=log)
+        daqs = {n: d for n, d in devices.items() if isinstance(d, DaqReplayDevice)}
+
+        def daq_factory(dcfg: Any) -> Any:
+            return daqs[dcfg.name].backend()
+
+        recorder = Recorder(cfg, output=output, overwrite=True, log=log, daq_factory=daq_factory)
         recorder.start()
         deadline = time.monotonic() + connect_timeout_s
         for name, dev in devices.items():
@@ -335,6 +498,7 @@ def replay(
             on_start(time.time() + (t0 - time.monotonic()))
         events = sorted(fixture.events, key=lambda e: e.at_s)
         next_status = 0.0
+        bytes_done_at: float | None = None
         while not stop.is_set():
             now = time.monotonic()
             while events and t0 + events[0].at_s / speed <= now:
@@ -345,6 +509,16 @@ def replay(
             if on_status is not None and now >= next_status:
                 on_status(recorder.status())
                 next_status = now + status_interval_s
+            for q in daqs.values():
+                q.poll()
+            streams_done = all(
+                d.done.is_set() for d in devices.values() if not isinstance(d, DaqReplayDevice)
+            )
+            if streams_done and bytes_done_at is None:
+                bytes_done_at = now
+            if bytes_done_at is not None and now - bytes_done_at > 0.4:
+                for q in daqs.values():  # a DAQ reader behind by more is cut off (counted)
+                    q.finish()
             if all(d.done.is_set() for d in devices.values()) and not events:
                 break
             stop.wait(0.02)
@@ -362,6 +536,9 @@ def replay(
             raise DatasError(f"replay: fake device {name} failed: {dev.error}")
     outages = tuple(o for d in devices.values() for o in d.outages)
     comparisons = compare(output, fixture, outages, result)
+    tension = compare_tension(output, fixture, outages, result)
+    scans = {n: tuple(d.scan_starts) for n, d in daqs.items()}
+    wind = compare_wind(output, fixture, outages, scans)
     report = check_flight(output)
     return ReplayResult(
         flight=output,
@@ -374,10 +551,16 @@ def replay(
         violations=tuple(report.violations),
         recorder=result,
         wall_s=time.monotonic() - t_start,
+        tension=tension,
+        wind=wind,
     )
 
 
-def _wait_read(recorder: Recorder, devices: dict[str, ReplayDevice], stop: threading.Event) -> None:
+def _wait_read(
+    recorder: Recorder,
+    devices: dict[str, ReplayDevice | DaqReplayDevice],
+    stop: threading.Event,
+) -> None:
     """Wait until the recorder has read what the fakes wrote (at most 5 s)."""
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline and not stop.is_set():
@@ -385,7 +568,7 @@ def _wait_read(recorder: Recorder, devices: dict[str, ReplayDevice], stop: threa
         if all(
             snaps[n].bytes >= d.written_total - d.lost_in_flight
             for n, d in devices.items()
-            if n in snaps
+            if n in snaps and isinstance(d, ReplayDevice)
         ):
             break
         time.sleep(0.02)
@@ -475,3 +658,269 @@ def compare(
             )
         )
     return tuple(out)
+
+
+# --------------------------------------------------------------------------- load cells
+
+
+def _device_configs(fixture: Fixture) -> RecorderConfig:
+    """The recorder configuration of the fixture's devices (for their parsers' settings)."""
+    urls = {n: "loop://" for n in fixture.names}
+    return replay_config(fixture, urls, Path("replay.mcap"))
+
+
+def expected_lines(dev: FixtureDevice, config: Sy016Config | None = None) -> list[Sy016Reading]:
+    """The readings in a fixture load cell's stream (its own lines, parsed)."""
+    p = Sy016Parser(config)
+    return p.feed(dev.data) + p.flush()
+
+
+def _truth_table(path: Path | None) -> dict[str, np.ndarray] | None:
+    """A truth CSV (a header line of names, then numbers) as columns, or None."""
+    if path is None or not path.is_file():
+        return None
+    with path.open() as f:
+        names = f.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {n: data[:, i] for i, n in enumerate(names)}
+
+
+def compare_tension(
+    flight: str | Path,
+    fixture: Fixture,
+    outages: Iterable[Outage] = (),
+    result: RecorderResult | None = None,
+) -> tuple[TensionComparison, ...]:
+    """Match a flight file's tension readings with the fixture's SY016 lines.
+
+    Recorded readings are aligned with the fixture's lines in stream order by their text
+    (``raw``); a fixture line whose bytes a fault lost may be missing, any other must be
+    there. With the fixture's truth (``[truth] tension``: one row per reading, ``t_s`` of its
+    sample and ``tension_n``), stamps and values are checked against it.
+    """
+    cells = [d for d in fixture.devices if d.type == "sy016"]
+    if not cells:
+        return ()
+    path = Path(flight)
+    outages = tuple(outages)
+    cfg = _device_configs(fixture)
+    snaps = {s.name: s for s in result.devices} if result is not None else {}
+    diags = _last_diagnostics(path, [d.name for d in cells])
+    truth = _truth_table(fixture.truth_path("tension"))
+    origin = fixture.arrival_origin_gpst_ns
+    out = []
+    for d in cells:
+        dc = cfg.device(d.name)
+        exp = expected_lines(d, dc.loadcell)
+        mine = [o for o in outages if o.device == d.name]
+        affected = [any(o.hits(r.offset, r.end_offset) for o in mine) for r in exp]
+        rec = []
+        for m in iter_raw_messages(path, {dc.topic}):
+            p = json.loads(m.data)
+            rec.append((m.publish_time, m.log_time - GPS_EPOCH_POSIX_NS, p))
+        rec.sort(key=lambda x: (x[0], x[1]))
+        sm = difflib.SequenceMatcher(
+            None, [r.raw for r in exp], [str(p["raw"]) for _, _, p in rec], autojunk=False
+        )
+        pairs = [(b.a + k, b.b + k) for b in sm.get_matching_blocks() for k in range(b.size)]
+        got = {i for i, _ in pairs}
+        missing = [i not in got for i in range(len(exp))]
+        stamp_err = late = value_err = None
+        # the truth has a row per reading of the generated stream (an excerpt's are the first)
+        if truth is not None and origin is not None and len(truth["t_s"]) >= len(exp) and pairs:
+            e_ms = np.array([(rec[j][1] - origin) / 1e6 - truth["t_s"][i] * 1e3 for i, j in pairs])
+            a = np.abs(e_ms)
+            stamp_err = (float(np.median(a)), float(np.percentile(a, 95)), float(a.max()))
+            late = float(e_ms.max())
+            value_err = float(
+                max(abs(float(rec[j][2]["tension_n"]) - truth["tension_n"][i]) for i, j in pairs)
+            )
+        s = snaps.get(d.name)
+        dg = diags.get(d.name, {})
+        out.append(
+            TensionComparison(
+                device=d.name,
+                topic=dc.topic,
+                expected=len(exp),
+                recorded=len(rec),
+                affected=sum(affected),
+                missing=sum(missing),
+                missing_outside_outages=sum(
+                    m and not a for m, a in zip(missing, affected, strict=True)
+                ),
+                extra=len(rec) - len(pairs),
+                bad_lines=s.bad_frames if s is not None else int(dg.get("bad_frames", 0)),
+                overloads=sum(bool(p.get("overload")) for _, _, p in rec),
+                reconnects=s.reconnects if s is not None else int(dg.get("reconnects", 0)),
+                stamp_error_ms=stamp_err,
+                late_ms=late,
+                value_error_n=value_err,
+            )
+        )
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------- anemometers
+
+
+def _uncovered(
+    stamps: np.ndarray, width: float, lo: float, hi: float, tol: float
+) -> list[tuple[float, float]]:
+    """Parts of [lo, hi] outside every [t - width/2 - tol, t + width/2 + tol]."""
+    gaps = []
+    pos = lo
+    for t in np.sort(stamps):
+        a, b = t - width / 2 - tol, t + width / 2 + tol
+        if a > pos:
+            gaps.append((pos, min(a, hi)))
+        pos = max(pos, b)
+        if pos >= hi:
+            break
+    if pos < hi:
+        gaps.append((pos, hi))
+    return [(a, b) for a, b in gaps if b > a]
+
+
+def _outside(gaps: list[tuple[float, float]], windows: list[tuple[float, float]]) -> float:
+    """Length of `gaps` outside every window."""
+    total = 0.0
+    for a, b in gaps:
+        cuts = sorted((max(a, w0), min(b, w1)) for w0, w1 in windows if w0 < b and w1 > a)
+        inside = 0.0
+        pos = a
+        for c0, c1 in cuts:
+            c0 = max(c0, pos)
+            if c1 > c0:
+                inside += c1 - c0
+                pos = c1
+        total += (b - a) - inside
+    return total
+
+
+def _wind_truth(
+    truth: dict[str, np.ndarray], label: str, kind: str, stamps: np.ndarray, width: float
+) -> np.ndarray:
+    """Interval means of the truth around each stamp (speed: mean; direction: unit vectors)."""
+    t = truth["t_s"]
+    x = truth[f"{kind}_{label}"]
+    k = np.linspace(-0.5, 0.5, 301)[None, :] * width + stamps[:, None]
+    v = np.interp(k, t, x)
+    if kind == "speed":
+        return v.mean(axis=1)
+    a = np.radians(v)
+    return np.degrees(np.arctan2(np.sin(a).mean(axis=1), np.cos(a).mean(axis=1))) % 360.0
+
+
+def _reading_columns(
+    stamps_s: np.ndarray, scan_index: np.ndarray, q: FixtureDaq, scans: tuple[int, ...]
+) -> np.ndarray:
+    """Capture column of each reading's centre: its scan's start column plus its scan index.
+
+    A reading belongs to the last scan that started (by the truth) before its stamp, less
+    a second (stamps are good to far better than that; scans are seconds apart).
+    """
+    if not scans:
+        scans = (0,)
+    starts = np.array([q.time_of(c) for c in scans])
+    k = np.searchsorted(starts, stamps_s + 1.0, side="right") - 1
+    return np.array(scans)[np.clip(k, 0, len(scans) - 1)] + scan_index
+
+
+def compare_wind(
+    flight: str | Path,
+    fixture: Fixture,
+    outages: Iterable[Outage] = (),
+    scans: dict[str, tuple[int, ...]] | None = None,
+) -> tuple[WindComparison, ...]:
+    """Check each anemometer's readings against its DAQ's capture (coverage; truth if any).
+
+    Each reading's interval is placed on the capture by its ``scan_index`` and the column its
+    scan started at (`scans`, from the replayed DAQ; a scan from column 0 if not given), so
+    coverage and values do not depend on the clock; its stamp is then compared with the
+    truth of that place. With the fixture's truth (``[truth] wind``: ``t_s``, then
+    ``speed_<h>m`` and ``direction_<h>m`` per anemometer, what was encoded into the capture),
+    each reading is compared with the mean of the truth over its interval.
+    """
+    if not fixture.daqs:
+        return ()
+    path = Path(flight)
+    outages = tuple(outages)
+    scans = scans or {}
+    cfg = _device_configs(fixture)
+    truth = _truth_table(fixture.truth_path("wind"))
+    origin = fixture.arrival_origin_gpst_ns or 0
+    out = []
+    for q in fixture.daqs:
+        dq = cfg.device(q.name).daq
+        assert dq is not None
+        lost = [(a, b) for o in outages if o.device == q.name for a, b in o.lost]
+        for a in dq.anemometers:
+            res: dict[str, Any] = {}
+            for kind, width in (("speed", 0.2), ("direction", 2.0)):
+                stamps, index, vals = [], [], []
+                field_ = "speed_mps" if kind == "speed" else "direction_deg"
+                for m in iter_raw_messages(path, {f"/wind/{a.label}/{kind}"}):
+                    p = json.loads(m.data)
+                    stamps.append((m.log_time - GPS_EPOCH_POSIX_NS - origin) / 1e9)
+                    index.append(float(p.get("scan_index", math.nan)))
+                    vals.append(float(p[field_]))
+                ts, vs = np.array(stamps), np.array(vals)
+                cols = _reading_columns(ts, np.array(index), q, scans.get(q.name, ()))
+                known = np.isfinite(cols)
+                centre = np.where(known, [q.time_of(c) for c in np.nan_to_num(cols)], ts)
+                lo, hi = q.start_s + 2 * width, q.duration_s - 2 * width
+                windows = [(q.time_of(x) - 2 * width, q.time_of(y) + 2 * width) for x, y in lost]
+                gaps = _uncovered(centre, width, lo, hi, 0.02 * width)
+                res[f"{kind}_n"] = int(ts.size)
+                res[f"{kind}_gap"] = float(sum(b - a for a, b in gaps))
+                res[f"{kind}_outside"] = _outside(gaps, windows)
+                if ts.size and known.any():
+                    e = np.abs(ts - centre)[known] * 1e3
+                    res[f"{kind}_stamp"] = (
+                        float(np.median(e)),
+                        float(np.percentile(e, 95)),
+                        float(e.max()),
+                    )
+                if truth is not None and f"{kind}_{a.label}" in truth and ts.size:
+                    err = vs - _wind_truth(truth, a.label, kind, centre, width)
+                    if kind == "direction":
+                        err = (err + 180.0) % 360.0 - 180.0
+                    res[f"{kind}_err"] = float(np.abs(err).max())
+            out.append(
+                WindComparison(
+                    device=q.name,
+                    height_m=a.height_m,
+                    speeds=res["speed_n"],
+                    directions=res["direction_n"],
+                    speed_gap_s=res["speed_gap"],
+                    speed_gap_outside_s=res["speed_outside"],
+                    direction_gap_s=res["direction_gap"],
+                    direction_gap_outside_s=res["direction_outside"],
+                    speed_error_mps=res.get("speed_err"),
+                    direction_error_deg=res.get("direction_err"),
+                    stamp_error_ms=res.get("speed_stamp"),
+                )
+            )
+    return tuple(out)
+
+
+def daq_stamp_errors_ms(
+    flight: str | Path, fixture: Fixture, device: str, first_scan_only: bool = True
+) -> np.ndarray:
+    """``/daq/<device>/voltages`` stamps minus the truth of their first sample, ms.
+
+    Only the blocks of the first scan (``first_index`` counts from the capture's column 0
+    when the scan started before the stream, as in a replay without faults).
+    """
+    q = fixture.daq(device)
+    origin = fixture.arrival_origin_gpst_ns or 0
+    out = []
+    prev = -1
+    for m in iter_raw_messages(Path(flight), {f"/daq/{device}/voltages"}):
+        p = json.loads(m.data)
+        k = int(p.get("first_index", -1))
+        if first_scan_only and k <= prev:
+            break
+        prev = k
+        out.append((m.log_time - GPS_EPOCH_POSIX_NS - origin) / 1e6 - q.time_of(k) * 1e3)
+    return np.array(out)

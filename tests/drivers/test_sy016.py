@@ -96,6 +96,15 @@ class TestDefaultFormat:
         assert r.value == 2.0 and r.nbytes == 8
         assert p.flush() == []
 
+    def test_a_line_cut_by_a_lost_link_is_no_reading(self) -> None:
+        p = Sy016Parser()
+        assert len(p.feed(b"+0036.85 lbf\r\n+003")) == 1
+        assert p.flush(parse=False) == []  # "+003": the start of a line whose end never came
+        s = p.stats
+        assert (s.readings, s.bad_lines, s.truncated, s.lines) == (1, 1, 1, 2)
+        assert p.flush(parse=False) == [] and p.stats.bad_lines == 1  # nothing held any more
+        assert [r.raw for r in p.feed(b"+0037.10 lbf\r\n")] == ["+0037.10 lbf"]
+
 
 class TestGarbage:
     def test_garbage_counted_not_returned(self) -> None:

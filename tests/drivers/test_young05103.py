@@ -70,7 +70,7 @@ def _steady(speed: float, direction: float, seconds: float = 10.0, rate: float =
 
 
 class TestCleanSpeed:
-    @pytest.mark.parametrize("speed", [0.5, 1.0, 2.0, 5.0, 8.0, 10.0, 12.0, 13.5])
+    @pytest.mark.parametrize("speed", [0.5, 1.0, 2.0, 5.0, 8.0, 10.0, 12.0, 13.5, 14.2, 14.5])
     def test_steady_within_0p05(self, speed: float) -> None:
         sig = _steady(speed, 45.0, phase0_cycles=0.37)
         sp, _, dec = _decode(sig)
@@ -86,6 +86,24 @@ class TestCleanSpeed:
         sig = encode_05103(spd, d, RATE, CFG)
         sp, _, _ = _decode(sig)
         assert len(sp) >= 290
+        assert np.abs(_speed_errors(sig, sp)).max() < 0.05
+
+    @pytest.mark.parametrize("speed", [14.2, 14.4, 14.5, 14.6])
+    def test_near_nyquist_within_0p01(self, speed: float) -> None:
+        # 2.0-2.07 samples per cycle: the phase step per sample comes from the samples
+        # (linear prediction), not from the crossings it is used to place
+        for phase in (0.0, 0.37, 0.71):
+            sig = _steady(speed, 10.0, phase0_cycles=phase)
+            sp, _, dec = _decode(sig)
+            assert len(sp) >= 45 and dec.stats.aliased == 0
+            assert np.abs(_speed_errors(sig, sp)).max() < 0.01, (speed, phase)
+
+    def test_gusts_just_under_nyquist_within_0p05(self) -> None:
+        rng = np.random.default_rng(1)
+        spd, d = gust_series(30, RATE, 13.9, 120.0, rng, gust_mps=0.2, gust_period_s=3.0)
+        assert 14.2 < spd.max() < nyquist_speed_mps(RATE)
+        sig = encode_05103(spd, d, RATE, CFG)
+        sp, _, _ = _decode(sig)
         assert np.abs(_speed_errors(sig, sp)).max() < 0.05
 
     def test_linear_interpolation_is_worse_near_nyquist(self) -> None:

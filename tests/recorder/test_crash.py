@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import subprocess
@@ -10,6 +11,7 @@ import time
 
 import pytest
 
+from datas.drivers.daq import save_capture
 from datas.flight import check_flight, iter_raw_messages, read_flight, recover_flight
 from datas.gpstime import week_tow_to_gpst_ns
 from datas.recorder.config import dump_config
@@ -28,6 +30,15 @@ class Field:
         self.out = tmp_path / "flight.mcap"
         self.devices = start_devices(fixture, tmp_path)
         cfg = replay_config(fixture, {n: d.url for n, d in self.devices.items()}, self.out)
+        # the DAQ: the acquiring process plays the capture itself (the fake backend, real time)
+        cap = save_capture(tmp_path / "tower.npz", fixture.daq("tower").capture)
+        tower = cfg.device("tower")
+        assert tower.daq is not None
+        tower = dataclasses.replace(tower, daq=dataclasses.replace(tower.daq, capture=str(cap)))
+        cfg = dataclasses.replace(
+            cfg, devices=tuple(tower if d.name == "tower" else d for d in cfg.devices)
+        )
+        self.devices.pop("tower")
         self.config = tmp_path / "FIELD.toml"
         self.config.write_text(dump_config(cfg))
         self.log = open(tmp_path / "acquire.stderr", "w+")  # noqa: SIM115
@@ -102,6 +113,8 @@ def test_sigterm_finishes_the_file_cleanly(field):
         got = recorded(field.out, f"/gnss/{name}/position")
         sent = {g for g, t in field.delivered_at(name).items() if t < t_term - 0.3}
         assert sent and sent <= got
+    # the anemometers, read from the fake DAQ by the acquiring process
+    assert len(flight.topics["/wind/10m/speed"]) >= 5 and "/daq/tower/voltages" in flight.topics
     assert "flight.mcap: " in field.proc.stdout.read()
 
 

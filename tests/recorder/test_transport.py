@@ -6,6 +6,7 @@ import os
 import socket
 import time
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -151,14 +152,44 @@ class TestFixtureFormat:
     def test_the_bundled_fixture(self, gnss_demo):
         fx = gnss_demo
         assert fx.name == "gnss-demo" and fx.arrival_origin_gpst_ns is not None
-        base, rover = fx.device("base"), fx.device("rover")
-        assert (base.kind, rover.kind) == ("serial", "tcp")
-        assert (base.type, rover.type, base.baud) == ("novatel", "novatel", 115200)
+        base, rover, cell = fx.device("base"), fx.device("rover"), fx.device("loadcell")
+        assert (base.kind, rover.kind, cell.kind) == ("serial", "tcp", "tcp")
+        assert (base.type, rover.type, cell.type) == ("novatel", "novatel", "sy016")
+        assert base.baud == cell.baud == 115200 and cell.recorder["clock_path"] == "rover"
         assert rover.commands[1] == "LOG COM1 BESTPOSB ONTIME 0.1"
         assert rover.reply_to("LOG COM1 BESTPOSB ONTIME 0.1") == b"<OK\r\n[COM1]"
+        assert cell.data.startswith(b"SY016 ") and cell.data.count(b"\r\n") == 707
+        (tower,) = fx.daqs
+        assert tower.name == "tower" and tower.type == "daq" and tower.rate_hz == 300.0
+        assert tower.capture.channels == ("ws_3m", "wd_3m", "ws_5m", "wd_5m", "ws_10m", "wd_10m")
+        assert tower.capture.volts.shape == (6, 42301) and tower.lsb_v == 20 / 2048
+        assert [a["height_m"] for a in tower.recorder["anemometers"]] == [3.0, 5.0, 10.0]
+        assert 140.0 < fx.duration_s < 142.0
+        assert set(fx.truth) == {"wind", "tension"} and fx.truth_path("wind").is_file()
         size = sum(p.stat().st_size for p in GNSS_DEMO.iterdir())
         assert size < 3_000_000
         assert [e.kind for e in fx.events][:3] == ["tether_length", "winch", "tether_length"]
+
+    def test_the_fixture_is_one_simulated_flight(self, gnss_demo):
+        """Positions, tension and wind come from the same simulated flight (Flight 9)."""
+        import json
+
+        truth = np.loadtxt(gnss_demo.truth_path("tension"), delimiter=",", skiprows=1)
+        t, tension = truth[:, 0], truth[:, 1]
+        for a, b in ((1.0, 41.0), (51.0, 91.0), (101.0, 141.0)):
+            k = (t > a) & (t < b)
+            assert 140.0 < tension[k].mean() < 180.0  # near the net lift (136.5 N) plus drag
+        wind = np.loadtxt(gnss_demo.truth_path("wind"), delimiter=",", skiprows=1)
+        speeds = wind[:, 1::2].mean(axis=0)  # 3, 5, 10 m
+        assert 3.0 < speeds[0] < speeds[2] < 5.5  # sheared, U10 about 4.55 m/s
+        assert abs(wind[:, 2::2].mean() - 76.95) < 10.0  # from ENE, Table 1
+        # the rover's frames: the aerostat downwind of the winch (wind from 77 deg: west)
+        from datas.recorder.replay import expected_positions
+
+        pos = expected_positions(gnss_demo.device("rover"))
+        lon = np.array([p.lon_deg for p in pos])
+        assert (lon[-100:].mean() - gnss_demo.site.base_lon_deg) * 78_000 < -10.0
+        assert json.dumps(gnss_demo.device("loadcell").recorder)
 
     def test_save_and_load_round_trip(self, tmp_path, gnss_demo):
         save_fixture(gnss_demo, tmp_path / "copy")
@@ -166,8 +197,24 @@ class TestFixtureFormat:
         for a, b in zip(gnss_demo.devices, again.devices, strict=True):
             assert a.data == b.data and (a.arrival_ns == b.arrival_ns).all()
             assert a.recorder == b.recorder and a.commands == b.commands
+        for a, b in zip(gnss_demo.daqs, again.daqs, strict=True):
+            assert (a.capture.volts == b.capture.volts).all() and a.recorder == b.recorder
+            assert (a.start_s, a.lsb_v, a.clock_ppm) == (b.start_s, b.lsb_v, b.clock_ppm)
         assert again.site == gnss_demo.site and again.events == gnss_demo.events
-        assert again.clock == gnss_demo.clock
+        assert again.clock == gnss_demo.clock and again.truth == gnss_demo.truth
+
+    def test_an_excerpt(self, gnss_demo):
+        from datas.fixtures_format import excerpt
+
+        ex = excerpt(gnss_demo, 20.0)
+        for a, b in zip(gnss_demo.devices, ex.devices, strict=True):
+            assert b.arrival_ns.max() <= 20e9 and a.data.startswith(b.data)
+            assert len(b.data) == int(b.lengths.sum()) > 0
+        (q,) = ex.daqs
+        assert q.duration_s <= 20.0 < q.duration_s + 1 / 300
+        assert all(e.at_s <= 20.0 for e in ex.events) and ex.truth_path("wind").is_file()
+        with pytest.raises(ConfigError, match="end_s"):
+            excerpt(gnss_demo, 0.0)
 
     def test_bad_chunks_are_named(self, tmp_path, gnss_demo):
         save_fixture(gnss_demo, tmp_path)
@@ -189,7 +236,10 @@ class TestFixtureFormat:
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
         mod.make(tmp_path)
-        for name in ("fixture.toml", "base.bin", "base.csv", "rover.bin", "rover.csv"):
+        names = sorted(p.name for p in GNSS_DEMO.iterdir())
+        assert names == sorted(p.name for p in tmp_path.iterdir())
+        assert {"loadcell.bin", "tower.i16", "truth_wind.csv", "truth_tension.csv"} <= set(names)
+        for name in names:  # deterministic: the simulator, the noise, the timing are seeded
             assert (tmp_path / name).read_bytes() == (GNSS_DEMO / name).read_bytes(), name
 
 

@@ -2,8 +2,10 @@
 
 The demo is a list of steps, each reading what the previous ones wrote and adding a
 section to ``report.md`` in the output folder. It grows as the parts of datas land:
-today it checks and reads the bundled flight; replay, analysis, simulation and
-diagnosis join it as they are built.
+first the bundled receiver, load-cell and anemometer streams (``fixtures/gnss-demo``, a
+simulated Flight 9 through the instrument encoders) are replayed through fake ports into the
+real recorder; then the bundled flight is checked, read, analysed, validated against the
+simulator and diagnosed.
 """
 
 from __future__ import annotations
@@ -41,6 +43,55 @@ class DemoContext:
     console: Console
     sections: list[str] = field(default_factory=list)
     quick: bool = False  # small ensembles (CI)
+
+
+def bundled_replay_fixture() -> Path:
+    """The bundled device streams (``fixtures/gnss-demo`` beside the package)."""
+    return Path(__file__).resolve().parent.parent / "fixtures" / "gnss-demo"
+
+
+def _step_replay(ctx: DemoContext) -> None:
+    from datas.recorder.replay import replay
+
+    fixture = bundled_replay_fixture()
+    if not (fixture / "fixture.toml").exists():
+        ctx.console.print(f"[yellow]replay skipped[/]: no fixture at {fixture}")
+        return
+    out = ctx.out_dir / "replay" / "gnss-demo.mcap"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ctx.console.print("[bold]replay[/]: the bundled device streams into the real recorder ...")
+    res = replay(fixture, out, speed=10.0)
+    lines = [
+        "## 0. Acquisition, replayed",
+        "",
+        f"`datas replay {fixture.name} --speed 10`: the receivers on a pty and a socket, the "
+        "load cell on a socket (SeriaLan), the anemometer tower as a DAQ capture, into the "
+        f"real recorder in {res.wall_s:.0f} s; `datas check` "
+        f"{'ok' if res.check_ok else 'BROKEN'}.",
+        "",
+        "| device | topic | expected | recorded | missing |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for d in res.devices:
+        lines.append(f"| {d.device} | `{d.topic}` | {d.expected} | {d.recorded} | {d.missing} |")
+    for t in res.tension:
+        lines.append(f"| {t.device} | `{t.topic}` | {t.expected} | {t.recorded} | {t.missing} |")
+    for w in res.wind:
+        err = (
+            ""
+            if w.speed_error_mps is None
+            else f" (speed within {w.speed_error_mps:.3f} m/s, direction within "
+            f"{w.direction_error_deg:.2f} deg of the truth)"
+        )
+        lines.append(f"- tower {w.height_m:g} m: {w.speeds} speeds, {w.directions} directions{err}")
+    ctx.sections.append("\n".join(lines))
+    lost = sum(d.missing for d in res.devices) + sum(t.missing for t in res.tension)
+    ctx.console.print(
+        f"[bold]replay[/]: {sum(d.recorded for d in res.devices)} positions, "
+        f"{sum(t.recorded for t in res.tension)} tensions, "
+        f"{sum(w.speeds for w in res.wind)} wind speeds; {lost} lost; check "
+        + ("[green]ok[/]" if res.check_ok else "[red]broken[/]")
+    )
 
 
 def _step_check(ctx: DemoContext) -> None:
@@ -194,7 +245,7 @@ def _step_diagnose(ctx: DemoContext) -> None:
     )
 
 
-STEPS = (_step_check, _step_read, _step_analyze, _step_validate, _step_diagnose)
+STEPS = (_step_replay, _step_check, _step_read, _step_analyze, _step_validate, _step_diagnose)
 
 
 def run_demo(

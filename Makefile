@@ -8,7 +8,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: all venv browser demo test bench blind lint format clean
+.PHONY: all venv browser demo test fuzz bench blind lint format clean
 
 all: test
 
@@ -36,6 +36,13 @@ browser:
 
 test: $(STAMP) browser
 	$(BIN)/python -m pytest
+
+# The fuzzers (tests/fuzz: NovAtel framing, SY016 lines, flight-file reader) with a long
+# budget: FUZZ_SCALE times CI's examples (about 30 s there), random rather than CI's fixed
+# ones, failures kept in .hypothesis/ and tried first next time. FUZZ_SCALE=500 make fuzz.
+FUZZ_SCALE ?= 50
+fuzz: $(STAMP)
+	HYPOTHESIS_PROFILE=fuzz FUZZ_SCALE=$(FUZZ_SCALE) $(BIN)/python -m pytest tests/fuzz -q
 
 bench: $(STAMP)
 	$(BIN)/python -m bench

@@ -54,11 +54,14 @@ Say = Callable[[str], None]
 def _row(path: Path, out_dir: Path, options: Any) -> dict[str, Any]:
     from datas.diagnose.report import write_diagnosis_report
     from datas.diagnose.run import diagnose_flight
+    from datas.flight import read_flight, screen_for_analysis
 
     t0 = time.perf_counter()
     row: dict[str, Any] = dict.fromkeys(SUMMARY_COLUMNS)
     row["flight"] = path.name
     try:
+        # an unusable flight is a row with its error, before any simulation
+        screen_for_analysis(read_flight(path), purpose="datas batch", need_wind=True)
         res, ctx = diagnose_flight(path, options)
         files = write_diagnosis_report(res, out_dir / path.stem, ctx)
     except DatasError as exc:
@@ -191,6 +194,9 @@ def _markdown(df: pd.DataFrame, folder: Path, wall_s: float, target: str | None)
 
 def _cmd_batch(args: argparse.Namespace) -> int:
     from datas.diagnose.run import DiagnoseOptions
+    from datas.ensemble import resolve_cluster
+
+    resolve_cluster(args.cluster)  # a bad --cluster is one line before any flight is read
 
     opt = DiagnoseOptions(seeds=args.seeds, workers=args.workers, quick=args.quick)
     out = args.out or args.folder / "batch-diagnosis"
@@ -204,7 +210,13 @@ def _cmd_batch(args: argparse.Namespace) -> int:
     )
     bad = int((df["verdict"] == "error").sum())
     print(f"{len(df)} flights, {bad} errors; summary: {out / 'summary.md'}")
-    return 1 if bad == len(df) else 0
+    if bad == len(df):
+        first = df.iloc[0]
+        raise DatasError(
+            f"{args.folder}: none of its {len(df)} flight(s) could be diagnosed "
+            f"(e.g. {first['error']})"
+        )
+    return 0
 
 
 def add_batch(sub: argparse._SubParsersAction) -> None:

@@ -1,7 +1,8 @@
 """The `datas` command: the only place that prints or exits.
 
-Exit status: 0 on success, 2 on bad usage (argparse), 1 on failure with one line
-``datas: error: <message>`` on stderr. ``--debug`` shows the traceback instead.
+Exit status: 0 on success, 2 on bad usage (argparse, one line ``datas CMD: error: ...``), 1 on
+failure with one line ``datas: error: <message>`` on stderr (a :class:`DatasError`, or an
+``OSError`` on a file the user named). ``--debug`` also shows the traceback.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import sys
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from datas.errors import DatasError
 
@@ -149,7 +151,9 @@ def _default_report_dir(flights: list[Path]) -> Path:
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
-    from datas.postproc import AnalysisConfig, analyze
+    from datas.flight import read_flight, screen_for_analysis
+    from datas.postproc import AnalysisConfig
+    from datas.postproc.analysis import analyze_flight
     from datas.postproc.report import write_multi_report, write_report
 
     cfg = AnalysisConfig(
@@ -159,9 +163,13 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     )
     out = args.out or _default_report_dir(args.flights)
     analyses = []
+    notes: list[list[str]] = []
     for i, path in enumerate(args.flights, 1):
-        print(f"[{i}/{len(args.flights)}] analysing {path}", file=sys.stderr, flush=True)
-        analyses.append(analyze(path, cfg))
+        if sys.stderr.isatty():  # progress for a person; a log gets the results only
+            print(f"[{i}/{len(args.flights)}] analysing {path}", file=sys.stderr, flush=True)
+        flight = read_flight(path)
+        notes.append(screen_for_analysis(flight, purpose="datas analyze"))
+        analyses.append(analyze_flight(flight, cfg))
     if args.json:
         doc = (
             analyses[0].to_json()
@@ -171,6 +179,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
         write_json(doc, args.json)
         if args.json != "-":
             print(f"wrote {args.json}")
+            for a, screened in zip(analyses, notes, strict=True):
+                for note in screened:
+                    print(f"{a.flight}: note: {note}")
         if not args.out:
             return 0
     if len(analyses) == 1:
@@ -189,6 +200,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
                 f"A* {s.a_star:.2f}, sigma_y {s.sigma_y_m:.2f} m"
             )
         for note in a.skipped:
+            print(f"{a.flight}: note: {note}")
+    for a, screened in zip(analyses, notes, strict=True):
+        for note in screened:
             print(f"{a.flight}: note: {note}")
     print(f"report: {files['html']}")
     return 0
@@ -267,11 +281,18 @@ _COMMANDS = (
 )
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (exit status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of `datas` with all its subcommands."""
     from datas import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="datas",
         description="Acquisition, analysis, simulation and diagnosis of tethered-aerostat flights.",
     )
@@ -294,6 +315,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             traceback.print_exc()
         print(f"datas: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:  # the system refused a file the user named: no room, no folder...
+        if args.debug:
+            traceback.print_exc()
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"datas: error: {where}{e.strerror or e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("datas: interrupted", file=sys.stderr)

@@ -15,14 +15,30 @@ __all__ = ["add_diagnose", "add_validate"]
 def _progress_bar():
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+    console = _stderr_console()
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         TextColumn("{task.percentage:>3.0f}%"),
         TimeElapsedColumn(),
         transient=False,
-        console=_stderr_console(),
+        console=console,
+        disable=not console.is_terminal,  # a bar in a log is noise before the error line
     )
+
+
+def _check_inputs(args: argparse.Namespace, purpose: str, min_seeds: int) -> None:
+    """Reject bad options and an unusable flight before any simulation starts."""
+    from datas.ensemble import resolve_cluster
+    from datas.flight import read_flight, screen_for_analysis
+
+    if args.seeds < min_seeds:
+        raise ConfigError(f"--seeds = {args.seeds}; at least {min_seeds} are needed for a spread")
+    if args.workers < 1:
+        raise ConfigError(f"--workers = {args.workers}; expected >= 1")
+    resolve_cluster(args.cluster)
+    if args.flight is not None and not args.paper:
+        screen_for_analysis(read_flight(args.flight), purpose=purpose, need_wind=True)
 
 
 def _stderr_console():
@@ -37,6 +53,7 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
 
     if args.flight is None and not args.paper:
         raise ConfigError("give a flight file, or --paper for the paper's Table 4")
+    _check_inputs(args, "datas diagnose", min_seeds=3)
     opt = DiagnoseOptions(
         seeds=args.seeds, workers=args.workers, quick=args.quick, cluster=args.cluster
     )
@@ -103,6 +120,10 @@ def _add_cluster(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    if not (args.minutes > 0 and args.minutes < float("inf")):
+        raise ConfigError(f"--minutes {args.minutes:g}: expected a number of minutes > 0")
+    if args.paper or args.flight is not None:
+        _check_inputs(args, "datas validate", min_seeds=2)
     if args.paper:
         from datas.sim.cli import run_validate_paper
 
@@ -124,6 +145,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             seeds=args.seeds,
             workers=args.workers,
             progress=lambda m, f: bar.update(task, completed=f, description=m),
+            cluster=args.cluster,
         )
     doc = {"flight": str(args.flight), **ctx, "rows": [r.__dict__ for r in rows]}
     if args.json:

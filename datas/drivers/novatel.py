@@ -24,6 +24,11 @@ lacks:
 - EDIE's framer drops a frame whose CRC fails into its unknown bytes without a word; the skipped
   bytes are searched for frame starts (binary sync ``AA 44 12``, an ASCII or abbreviated header)
   to count ``bad_frames``, and for ``[PORT]`` prompts, which become readings.
+- EDIE's framer takes an abbreviated reply that lost its line end together with the frame
+  after it (``<OK#BESTPOSA,...``, ``<OK<OK``), and gives up without a second look on a reply
+  after a stray ``#``; such runs are framed again from the start inside them, so that the
+  frame there is decoded. A decoder error of EDIE's C++ core on bad bytes (``IndexError``
+  from a header cut short) is caught like EDIE's own exceptions: bad bytes never raise.
 - EDIE's ``RangeDecompressor`` refuses RANGECMP whose header message-type byte has the
   reserved bits 0-4 set, which OEM4/OEMV firmware does (value 2 in the logs here); the parser
   clears them on a copy (and recomputes its CRC, with EDIE's CRC) before expanding.
@@ -74,6 +79,9 @@ __all__ = [
 WeekResolver: TypeAlias = Callable[[int], int]
 
 _HF = ne.HEADER_FORMAT
+#: What EDIE's decoders raise on bad bytes: its own exceptions, and C++ exceptions the binding
+#: maps to Python's (``std::out_of_range`` from a header cut short is an ``IndexError``).
+_EDIE_ERRORS = (ne.NovatelEdieException, IndexError, ValueError, RuntimeError, OverflowError)
 _OEM4_HEADER = 28
 _MSG_TYPE_BYTE = 6  # OEM4 binary header: message type; bits 0-4 reserved (later: sibling id)
 _RANGECMP_NAMES = frozenset({"RANGECMP"})
@@ -535,6 +543,11 @@ class NovatelParser:
             if not rest:
                 break
             self._framer = self._new_framer()
+            if rest.startswith(b"<") and (k := _embedded_start(rest)):
+                self._on_frame(rest[:k], _HF.UNKNOWN, out)
+                self._pending[0:0] = rest[k:]
+                self._pump(out)
+                continue
             if rest.startswith(b"<") and rest.endswith(b"\r\n") and self._try_abbrev(rest, out):
                 continue
             if _is_frame_start(rest):
@@ -600,7 +613,19 @@ class NovatelParser:
             # iterating stops quietly at an empty or incomplete buffer (get_frame raises, and
             # raising costs five times as much per call)
             for frame, meta in framer:
-                self._on_frame(bytes(frame), meta.format, out)
+                data = bytes(frame)
+                if (meta.format in _ABBREV and (k := _embedded_start(data))) or (
+                    meta.format == _HF.UNKNOWN and (k := _untried_start(data))
+                ):
+                    # an abbreviated line that lost its line end runs into the next frame, or
+                    # EDIE gave up on bytes holding a start it did not try (a reply after a
+                    # stray '#'): the bytes before it are skipped, the rest is framed again
+                    rest = data[k:] + bytes(framer.flush())
+                    self._framer = self._new_framer()
+                    self._on_frame(data[:k], _HF.UNKNOWN, out)
+                    self._pending[0:0] = rest
+                    return
+                self._on_frame(data, meta.format, out)
         except ne.NovatelEdieException:
             # e.g. BUFFER_FULL: restart framing one byte further on
             rest = bytes(framer.flush())
@@ -647,7 +672,7 @@ class NovatelParser:
         """Decode an abbreviated log left at the end of the stream, if it is one."""
         try:
             msg = self._decoder.decode(rest)
-        except ne.NovatelEdieException:
+        except _EDIE_ERRORS:
             return False
         if not isinstance(msg, oem.Message | oem.Response):
             return False
@@ -731,7 +756,7 @@ class NovatelParser:
             return NovatelMessage(offset, address, None, fmt_name, 0, 0.0, "UNKNOWN", None, raw)
         try:
             msg = self._decoder.decode(frame)
-        except ne.NovatelEdieException:
+        except _EDIE_ERRORS:
             msg = None
         if isinstance(msg, oem.Response):
             header = msg.header
@@ -799,7 +824,7 @@ class NovatelParser:
     def _header(self, frame: bytes) -> Any:
         try:
             return self._decoder.decode_header(frame)
-        except ne.NovatelEdieException:
+        except _EDIE_ERRORS:
             return None
 
     def _expand_rangecmp(self, frame: bytes) -> list[dict[str, Any]] | None:
@@ -820,7 +845,7 @@ class NovatelParser:
             meta.length = len(frame)
             expanded = self._range_decompressor.decompress(frame, meta, ne.ENCODE_FORMAT.BINARY)
             msg = self._decoder.decode(bytes(expanded))
-        except ne.NovatelEdieException:
+        except _EDIE_ERRORS:
             return None
         if not isinstance(msg, oem.Message):
             return None
@@ -910,6 +935,30 @@ class NovatelParser:
 # --------------------------------------------------------------------------------------------
 # helpers
 # --------------------------------------------------------------------------------------------
+
+
+_ABBREV = frozenset({_HF.ABB_ASCII, _HF.SHORT_ABB_ASCII})
+#: A frame or prompt starting inside an abbreviated frame (a ``<`` not after a line end, where
+#: an abbreviated log's own continuation lines start).
+_EMBEDDED = re.compile(
+    rb"[#%][A-Z]|(?<!\n)<[A-Z]|\$[A-Z]{2}|\[[A-Z][A-Z0-9_]{0,15}\]|\xaa\x44[\x12\x13]"
+)
+
+
+#: Frame starts EDIE's framer does not look for inside an ASCII frame it gives up on.
+_UNTRIED = re.compile(rb"<[A-Z]|\$[A-Z]{2}")
+
+
+def _untried_start(skipped: bytes) -> int:
+    """Where a frame EDIE did not try starts inside bytes it could not frame (0: nowhere)."""
+    m = _UNTRIED.search(skipped, 1)
+    return m.start() if m else 0
+
+
+def _embedded_start(frame: bytes) -> int:
+    """Where another frame starts inside the abbreviated frame `frame` (0: nowhere)."""
+    m = _EMBEDDED.search(frame, 1)
+    return m.start() if m else 0
 
 
 def _is_frame_start(data: bytes) -> bool:

@@ -8,6 +8,7 @@ from datas.flight.metadata import PAPER_AEROSTAT, AerostatInfo, FlightInfo, Site
 from datas.flight.reader import Flight, RawMessage, gpst_seconds, iter_raw_messages, read_flight
 from datas.flight.recover import RecoverResult, recover_flight
 from datas.flight.schemas import SCHEMA_NAMES, TOPIC_SCHEMAS, expected_schema, schema_json
+from datas.flight.screen import FieldProblem, field_problems, screen_for_analysis
 from datas.flight.writer import FlightWriter
 
 __all__ = [
@@ -16,6 +17,7 @@ __all__ = [
     "TOPIC_SCHEMAS",
     "AerostatInfo",
     "CheckReport",
+    "FieldProblem",
     "Flight",
     "FlightInfo",
     "FlightWriter",
@@ -26,9 +28,11 @@ __all__ = [
     "TopicSummary",
     "check_flight",
     "expected_schema",
+    "field_problems",
     "gpst_seconds",
     "iter_raw_messages",
     "read_flight",
     "recover_flight",
     "schema_json",
+    "screen_for_analysis",
 ]

@@ -155,9 +155,9 @@ def check_flight(path: str | os.PathLike[str], max_examples: int = 3) -> CheckRe
             else:
                 if abs(g + GPS_EPOCH_POSIX_NS - m.log_time) > WEEK_TOW_TOLERANCE_NS:
                     week_tow_bad[m.topic] += 1
-    for ch in st.channels.values():
+    for ch in (st.summary_channels | st.channels).values():
         if ch.topic not in schema_of:
-            sch = st.schemas.get(ch.schema_id)
+            sch = st.schemas.get(ch.schema_id) or st.summary_schemas.get(ch.schema_id)
             schema_of[ch.topic] = sch.name if sch else ""
             encodings[ch.topic] = ch.message_encoding
 

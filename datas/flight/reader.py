@@ -9,13 +9,15 @@ column per payload field and ``publish_time_ns`` (the host's arrival time).
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import struct
+import zlib
 from collections import defaultdict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from struct import error as struct_error
 from typing import Any
 
 import numpy as np
@@ -57,6 +59,10 @@ class _ReadState:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     summary_seen: bool = False
+    #: schemas and channels repeated in the summary section (when it is intact): they stand
+    #: in for definitions lost with a corrupt chunk
+    summary_schemas: dict[int, Schema] = field(default_factory=dict)
+    summary_channels: dict[int, Channel] = field(default_factory=dict)
 
 
 def _open_checked(path: Path) -> bytes:
@@ -93,6 +99,8 @@ def iter_raw_messages(
     wanted = None if topics is None else set(topics)
     size = p.stat().st_size
     with open(p, "rb") as f:
+        st.summary_schemas, st.summary_channels = _summary_definitions(f, size)
+        f.seek(0)
         reader = StreamReader(f, emit_chunks=True, record_size_limit=size)
         records = reader.records
         offset_chunk = 0
@@ -101,9 +109,16 @@ def iter_raw_messages(
                 record = next(records)
             except StopIteration:
                 break
-            except (McapError, EOFError, ValueError, struct_error, MemoryError) as e:
+            except Exception as e:  # McapError, EOFError, struct.error, OverflowError...
                 st.truncated = True
-                st.problems.append(f"file ends inside a record ({type(e).__name__})")
+                at = f.tell()
+                if at >= size:
+                    st.problems.append(f"file ends inside a record ({type(e).__name__})")
+                else:
+                    st.problems.append(
+                        f"a damaged record near byte {at} ({type(e).__name__}): "
+                        "nothing after it is read"
+                    )
                 break
             if isinstance(record, Chunk):
                 offset_chunk += 1
@@ -123,6 +138,47 @@ def iter_raw_messages(
         st.problems.append("file has no summary (not closed cleanly)")
 
 
+_FOOTER = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, summary_crc
+
+
+def _summary_definitions(f: Any, size: int) -> tuple[dict[int, Schema], dict[int, Channel]]:
+    """The schemas and channels of the summary section, when the footer and its CRC are whole.
+
+    A writer defines each channel in the chunk where it is first used, so a corrupt chunk
+    would take the definition of its channels with it; the summary repeats them.
+    """
+    try:
+        if size < 2 * len(_MAGIC) + _FOOTER:
+            return {}, {}
+        f.seek(size - len(_MAGIC) - _FOOTER)
+        tail = f.read(_FOOTER + len(_MAGIC))
+        if tail[-len(_MAGIC) :] != _MAGIC or tail[0] != 0x02:
+            return {}, {}
+        start, _, crc = struct.unpack_from("<QQI", tail, 9)
+        end = size - len(_MAGIC) - _FOOTER
+        if not len(_MAGIC) <= start < end or crc == 0:
+            return {}, {}
+        f.seek(start)
+        body = f.read(end - start)
+        if zlib.crc32(body + tail[: _FOOTER - 4]) != crc:
+            return {}, {}
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        records = StreamReader(io.BytesIO(body), skip_magic=True).records
+        while True:
+            try:
+                record = next(records)
+            except (StopIteration, McapError, EOFError):  # the body ends without a footer
+                break
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+        return schemas, channels
+    except Exception:  # a summary that does not parse is simply not used
+        return {}, {}
+
+
 def _handle(record: Any, st: _ReadState, wanted: set[str] | None) -> Iterator[RawMessage]:
     if isinstance(record, Schema):
         st.schemas[record.id] = record
@@ -131,13 +187,13 @@ def _handle(record: Any, st: _ReadState, wanted: set[str] | None) -> Iterator[Ra
     elif isinstance(record, Metadata):
         st.metadata[record.name] = dict(record.metadata)
     elif isinstance(record, Message):
-        ch = st.channels.get(record.channel_id)
+        ch = st.channels.get(record.channel_id) or st.summary_channels.get(record.channel_id)
         if ch is None:
             st.problems.append(f"message on unknown channel {record.channel_id}")
             return
         if wanted is not None and ch.topic not in wanted:
             return
-        schema = st.schemas.get(ch.schema_id)
+        schema = st.schemas.get(ch.schema_id) or st.summary_schemas.get(ch.schema_id)
         yield RawMessage(
             topic=ch.topic,
             schema=schema.name if schema is not None else "",
@@ -314,9 +370,9 @@ def read_flight(
     for topic, n in bad_json.items():
         st.problems.append(f"{topic}: {n} message(s) are not JSON objects and were skipped")
     # Topics with a channel but no message still appear, empty.
-    for ch in st.channels.values():
+    for ch in (st.summary_channels | st.channels).values():
         if topics is None or ch.topic in set(topics):
-            sch = st.schemas.get(ch.schema_id)
+            sch = st.schemas.get(ch.schema_id) or st.summary_schemas.get(ch.schema_id)
             schemas.setdefault(ch.topic, sch.name if sch else "")
     frames = {t: _frame(rows.get(t, []), logs.get(t, []), pubs.get(t, [])) for t in schemas}
     return Flight(

@@ -243,6 +243,10 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         raise ConfigError(f"--minutes {args.minutes:g}: expected a number of minutes > 0")
     if args.seed < 0:
         raise ConfigError(f"--seed {args.seed}: expected an integer >= 0")
+    if not (math.isfinite(cond.direction_deg) and 0.0 <= cond.direction_deg <= 360.0):
+        raise ConfigError(
+            f"--direction {cond.direction_deg:g}: expected 0 to 360 degrees from true north"
+        )
     mapping = _effects_mapping(args.effect or [])
     effects = effects_from_page_params(mapping)
     wind = replace(
@@ -258,6 +262,10 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         name=f"simulated {cond.label}, seed {args.seed}",
     )
     out = args.output or Path(f"sim-{cond.tag}-seed{args.seed}.mcap")
+    if not out.parent.is_dir():  # found out now, not after the simulation
+        raise ConfigError(f"{out}: folder {out.parent} does not exist")
+    if out.is_dir():
+        raise ConfigError(f"{out}: is a folder; expected a flight file name")
     shown = format_page_params(page_params_from_effects(effects))
     notes = [
         f"datas sim: {cond.describe()}",
@@ -461,6 +469,14 @@ def _cmd_modes(args: argparse.Namespace) -> int:
         raise ConfigError(f"--length {args.length:g}: expected a tether length > 0 m")
     if not 2 <= args.elements <= 200:
         raise ConfigError(f"--elements {args.elements}: expected 2..200")
+    for name, value in (("--wind", args.wind), ("--shear", args.shear)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ConfigError(f"{name} {value:g}: expected a finite number >= 0")
+    if args.out is not None:  # made now, so that a bad folder fails before the analysis
+        try:
+            args.out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"--out {args.out}: cannot create the folder: {e.strerror}") from None
     report = modal_analysis(args.length, args.wind, args.elements, args.shear)
     check = None
     if not args.no_nonlinear:

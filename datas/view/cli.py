@@ -28,6 +28,18 @@ def _target(args: argparse.Namespace) -> ViewTarget:
     )
 
 
+def _screen(flight: Path) -> list:
+    """The flight's value problems the viewer shows; a field it cannot draw is an error."""
+    from datas.errors import FlightFormatError
+    from datas.flight import field_problems, read_flight
+
+    problems = field_problems(read_flight(flight))
+    for p in problems:
+        if p.analysed and p.kind in ("missing", "type"):
+            raise FlightFormatError(f"{flight}: {p.describe()}")
+    return problems
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     try:
         import rerun  # noqa: F401
@@ -40,6 +52,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
 
     target = _target(args)
     options = ViewOptions(trail_s=args.trail)
+    shown = _screen(args.flight)
     serving = target.kind == "serve"
     summary, rec = view_flight(args.flight, target, options, keep_open=serving)
     rows = sum(summary.rows.values())
@@ -55,9 +68,7 @@ def _cmd_view(args: argparse.Namespace) -> int:
     )
     for note in summary.notes:
         print(f"  note: {note}")
-    from datas.flight import field_problems, read_flight
-
-    for problem in field_problems(read_flight(args.flight)):  # shown as they are: say so
+    for problem in shown:  # NaN and out-of-range values are shown as they are: say so
         print(f"  note: {problem.describe()}")
     if serving and rec is not None:
         print(f"connect a viewer with: rerun --connect {summary.url}   (Ctrl-C stops)")

@@ -425,6 +425,38 @@ class TestBadFiles:
         assert 0.8 * counts["/dgps/rover_enu"] < n < counts["/dgps/rover_enu"]
         assert any("corrupt" in p for p in f.problems)  # and it says what it skipped
 
+    def test_a_corrupt_first_chunk_does_not_take_its_channels_with_it(self, tmp_path):
+        """The first chunk defines the channels; the summary repeats them, and they are used."""
+        path = tmp_path / "whole.mcap"
+        counts = write_contract_flight(path, seconds=60, chunk_size=8 * 1024)
+        data = bytearray(path.read_bytes())
+        with open(path, "rb") as fh:
+            first = make_reader(fh).get_summary().chunk_indexes[0]
+        mid = first.chunk_start_offset + first.chunk_length // 2
+        data[mid : mid + 16] = b"\xff" * 16
+        bad = tmp_path / "bad.mcap"
+        bad.write_bytes(bytes(data))
+        f = read_flight(bad)
+        n = len(f.topics.get("/dgps/rover_enu", []))
+        assert 0.8 * counts["/dgps/rover_enu"] < n < counts["/dgps/rover_enu"]
+        assert not any("unknown channel" in p for p in f.problems), f.problems
+        assert f.schemas["/dgps/rover_enu"] == "datas.Baseline"
+        fixed = tmp_path / "fixed.mcap"
+        assert recover_flight(bad, fixed).messages == sum(len(df) for df in f.topics.values())
+        assert check_flight(fixed).ok
+
+    def test_recover_refuses_a_file_with_nothing_to_save(self, tmp_path):
+        path = tmp_path / "whole.mcap"
+        write_contract_flight(path, seconds=5)
+        cut = tmp_path / "cut.mcap"
+        cut.write_bytes(path.read_bytes()[:600])  # the header and metadata only
+        with pytest.raises(FlightFormatError, match="no message could be recovered"):
+            recover_flight(cut, tmp_path / "fixed.mcap")
+        assert not (tmp_path / "fixed.mcap").exists()
+        with pytest.raises(FlightFormatError, match="no such file"):
+            recover_flight(tmp_path / "nope.mcap", tmp_path / "fixed.mcap")
+        assert not (tmp_path / "fixed.mcap").exists()
+
     def test_stream_output(self):
         buf = io.BytesIO()
         with FlightWriter(buf, **META) as w:

@@ -133,6 +133,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             workers=args.workers,
             out=args.out,
             json_path=args.json,
+            cluster=args.cluster,
         )
     if args.flight is None:
         raise ConfigError("give a flight file, or --paper for the paper's Flight 9")

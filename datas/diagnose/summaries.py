@@ -12,6 +12,7 @@ The same function reads recorded and simulated flights: it uses the flight file 
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,6 +77,15 @@ def summary_key(
 def _uniform(t: NDArray[np.float64], x: NDArray[np.float64], fs: float) -> NDArray[np.float64]:
     grid = np.arange(t[0], t[-1], 1.0 / fs)
     return np.interp(grid, t, x)
+
+
+def _kurtosis(x: NDArray[np.float64]) -> float | None:
+    """Excess kurtosis, or None for a record too flat to have one (no warnings on stderr)."""
+    if len(x) < 4 or not np.std(x) > 1e-9 * (np.abs(np.mean(x)) + 1.0):
+        return None
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(stats.kurtosis(x))
 
 
 def _nperseg(n: int, fs: float, window_s: float, min_windows: int = 4) -> int:
@@ -213,8 +223,8 @@ def segment_summaries(
             POSITION_BANDS_HZ, _band_powers(cu, fs, POSITION_BANDS_HZ, cfg.window_s), strict=True
         ):
             add(name, "log_power", v, band)
-    add("z", "kurtosis", float(stats.kurtosis(zu)))
-    add("y", "kurtosis", float(stats.kurtosis(yu)))
+    add("z", "kurtosis", _kurtosis(zu))
+    add("y", "kurtosis", _kurtosis(yu))
     if "/loadcell/tension" in flight:
         df = flight["/loadcell/tension"]
         tt = gpst_seconds(df)
@@ -229,7 +239,7 @@ def segment_summaries(
             xt = np.interp(grid, track.t_s, x)
             add("tension", "mean_n", float(np.mean(T)))
             add("tension", "log_sigma", float(np.log10(np.std(T, ddof=1) + 1e-12)))
-            add("tension", "kurtosis", float(stats.kurtosis(Tu)))
+            add("tension", "kurtosis", _kurtosis(Tu))
             for band, v in zip(
                 TENSION_BANDS_HZ,
                 _band_powers(Tu, fs_t, TENSION_BANDS_HZ, cfg.window_s),

@@ -597,6 +597,7 @@ def run_validate_paper(
     workers: int = 2,
     out: Path | None = None,
     json_path: str | None = None,
+    cluster: str | None = None,
 ) -> int:
     """``datas validate --paper``: Flight 9 against Table 4 and the baseline page.
 
@@ -626,7 +627,9 @@ def run_validate_paper(
     from datas.sim.validate_paper import PaperValidationError, validate_paper
 
     with _progress("validate --paper", "segments") as update:
-        v = validate_paper(seeds=seeds, minutes=minutes, workers=workers, progress=update)
+        v = validate_paper(
+            seeds=seeds, minutes=minutes, workers=workers, progress=update, cluster=cluster
+        )
     to_stdout = json_path == "-"
     human = sys.stderr if to_stdout else sys.stdout
     _print_validation(v, human)

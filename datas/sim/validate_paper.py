@@ -23,7 +23,6 @@ import re
 import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -560,6 +559,7 @@ def validate_paper(
     progress: Progress | None = None,
     config: SimConfig | None = None,
     lengths: Sequence[int] = LENGTHS,
+    cluster: str | None = None,
 ) -> PaperValidation:
     """Simulate the Flight 9 ensemble and compare it with Table 4 and the page.
 
@@ -577,6 +577,9 @@ def validate_paper(
         Default :func:`datas.sim.config.flight9`.
     lengths : sequence of int
         Tether lengths (m), among 15, 30, 45.
+    cluster : str, optional
+        Where the segments run (:func:`datas.ensemble.make_executor`: a Dask scheduler
+        ``tcp://HOST:PORT`` or ``local:N``); local processes by default.
 
     Returns
     -------
@@ -602,20 +605,15 @@ def validate_paper(
     total = len(tasks)
     if progress is not None:
         progress(0, total)
-    if workers == 1:
-        for t in tasks:
-            seed, L, st = _segment_task(t)
+    from datas.ensemble import make_executor
+
+    with make_executor(workers, cluster) as ex:
+        futures = [ex.submit(_segment_task, t) for t in tasks]
+        for fut in futures:
+            seed, L, st = fut.result()
             results[(L, seed)] = st
             if progress is not None:
                 progress(len(results), total)
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
-            futures = [ex.submit(_segment_task, t) for t in tasks]
-            for fut in as_completed(futures):
-                seed, L, st = fut.result()
-                results[(L, seed)] = st
-                if progress is not None:
-                    progress(len(results), total)
     per_seed = {L: tuple(results[(L, s)] for s in range(seeds)) for L in lengths}
     cells = []
     for L in lengths:

@@ -404,8 +404,19 @@ def run_diagnosis(
         return {sp.id: sp.params(a, spec_base(sp)) for sp, a in extra}
 
     for round_ in range(cfg.max_effects):
-        if round_ > 0 and current_loss <= threshold:
-            break  # what is left is within the sim-against-sim null: nothing more to add
+        if round_ > 0:
+            # what is left, by the same three tests as the detection: within the
+            # sim-against-sim null on all of them, there is nothing more to add
+            zr = st.z(current_mean)
+            left = [sp for sp in specs if all(sp.id != c.id for c, _, _ in chosen)]
+            rest_sig = max(_explained(zr, signatures, left, cfg.huber_c).values(), default=0.0)
+            rest_top = _top_loss(zr, cfg.top_m, cfg.top_clip)
+            far = int(np.sum(np.abs(zr) > cfg.z_flag)) >= cfg.min_flagged
+            if not (
+                (far and (current_loss > threshold or rest_top > top_threshold))
+                or rest_sig > sig_threshold
+            ):
+                break
         best = None
         # rank what is left against the residual of the model so far
         zc_round = st.z(current_mean)

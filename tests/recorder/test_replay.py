@@ -202,9 +202,13 @@ def test_faults_lose_only_what_is_inside_the_outages(tmp_path, gnss_demo):
     (cell,) = res.tension
     assert cell.ok and cell.missing == cell.affected > 0 and cell.reconnects == 2, cell
     assert cell.value_error_n < 0.023
+    tower_out_s = kinds[("tower", "unplug")].resume_s  # unplug to the first block after it
     for w in res.wind:
         assert w.ok, w  # nothing lost outside the unplug
-        assert 0 < w.speeds_lost <= 25 and w.directions_lost <= 3, w
+        # 5 Hz speeds, 0.5 Hz directions, lost only while the DAQ was out (and the interval
+        # that straddles each end); how long it was out depends on the load at 20x
+        assert 0 < w.speeds_lost <= 5 * tower_out_s + 2, (w, tower_out_s)
+        assert w.directions_lost <= 0.5 * tower_out_s + 2, (w, tower_out_s)
         assert w.speed_error_mps < 0.1 and w.direction_error_deg < 2.0
     f = read_flight(tmp_path / "faults.mcap")
     last = f.topics["/diagnostics/rover"].iloc[-1]

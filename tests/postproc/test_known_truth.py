@@ -1,4 +1,4 @@
-"""Known truth: `datas analyze` on flights simulated from the baseline page recovers what they were given.
+"""Known truth: `datas analyze` on flights simulated from the baseline page recovers their inputs.
 
 The analysis issue's checks (baseline page: C_D = 0.56, Flight 9's wind, m = 0.11):
 

@@ -54,9 +54,14 @@ byte stream::
 tests; the format gives them no meaning.
 
 The ``/raw/<device>`` topics of a flight file are a fixture too (:func:`fixture_from_flight`):
-the bytes are the messages' data, the arrivals their ``publish_time`` (host wall clock), the
-devices' type, kind and commands come from the ``datas.recorder`` metadata record the
-recorder writes.
+the bytes are the messages' data, the arrivals their log time (the GPST of their arrival at
+the host, from its monotonic clock: a step of the host's wall clock, in ``publish_time``,
+neither reorders nor shifts them), the devices' type, kind and commands come from the
+``datas.recorder`` metadata record the recorder writes.
+
+:func:`looped` plays a fixture several times in a row (a long stream for soak tests), its
+receivers' times moved on at each repetition; :func:`densified` makes every device send
+``N`` times as often (a load test at ``N`` times the nominal rates, in real time).
 """
 
 from __future__ import annotations
@@ -85,7 +90,9 @@ __all__ = [
     "FixtureEvent",
     "excerpt",
     "fixture_from_flight",
+    "densified",
     "load_fixture",
+    "looped",
     "save_fixture",
 ]
 
@@ -560,16 +567,18 @@ def fixture_from_flight(path: str | Path) -> Fixture:
     for m in iter_raw_messages(p, None, st):
         if m.topic.startswith("/raw/"):
             data = base64.b64decode(json.loads(m.data)["data_b64"])
-            chunks.setdefault(m.topic[5:], []).append((m.publish_time, data))
+            chunks.setdefault(m.topic[5:], []).append((m.log_time, data))
         elif m.topic == "/events":
-            events.append((m.publish_time, json.loads(m.data)))
+            events.append((m.log_time, json.loads(m.data)))
     if not chunks:
         raise ConfigError(f"{p}: no /raw/<device> topic to replay")
     origin = min(t for c in chunks.values() for t, _ in c)
     meta = st.metadata.get("datas.recorder", {})
     devices = []
     for name, c in chunks.items():
-        c.sort(key=lambda x: x[0])
+        # in the order written (arrival order); a stamp a clock correction put a little
+        # before the previous one keeps its place
+        arr = np.maximum.accumulate(np.array([t - origin for t, _ in c], dtype=np.int64))
         kind = meta.get(f"{name}.kind", "serial")
         recorder: dict[str, Any] = {"type": meta.get(f"{name}.type", "novatel")}
         if f"{name}.baud" in meta:
@@ -586,7 +595,7 @@ def fixture_from_flight(path: str | Path) -> Fixture:
                 name=name,
                 kind=kind if kind in _KINDS else "serial",
                 data=b"".join(d for _, d in c),
-                arrival_ns=np.array([t - origin for t, _ in c], dtype=np.int64),
+                arrival_ns=arr,
                 lengths=np.array([len(d) for _, d in c], dtype=np.int64),
                 commands=tuple(cmds),
                 recorder=recorder,
@@ -625,6 +634,143 @@ def fixture_from_flight(path: str | Path) -> Fixture:
         clock=clock,
         events=evs,
         path=p,
+    )
+
+
+def looped(fixture: Fixture, times: int, *, name: str | None = None) -> Fixture:
+    """The fixture played `times` times in a row: a long stream from a short one.
+
+    Repetition ``k`` starts ``k * P`` seconds later, ``P`` the fixture's duration rounded up
+    to the second, plus one: its reads arrive ``k * P`` later, the binary NovAtel frames'
+    header times are ``k * P`` later (their CRC recomputed: the receivers' GPST goes on),
+    SY016 lines are repeated as they are, a DAQ capture is repeated scan after scan, and so
+    are the events. The truth files are not (a looped fixture has no ``[truth]``).
+
+    Raises
+    ------
+    ConfigError
+        `times` is not >= 1.
+    """
+    from datas.drivers.fake import _novatel_frames, retime_frame
+
+    if not (isinstance(times, int) and times >= 1):
+        raise ConfigError(f"looped: times must be an integer >= 1, got {times!r}")
+    period_s = math.ceil(fixture.duration_s) + 1
+    period_ns = period_s * 1_000_000_000
+    devices = []
+    for d in fixture.devices:
+        frames = _novatel_frames(d.data) if d.type == "novatel" else []
+        parts = []
+        for k in range(times):
+            if not frames or k == 0:
+                parts.append(d.data)
+                continue
+            buf = bytearray(d.data)
+            for start, n in frames:
+                frame = buf[start : start + n]
+                week, ms = (
+                    int.from_bytes(frame[14:16], "little"),
+                    int.from_bytes(frame[16:20], "little"),
+                )
+                buf[start : start + n] = retime_frame(frame, week, ms + k * period_s * 1000)
+            parts.append(bytes(buf))
+        devices.append(
+            replace(
+                d,
+                data=b"".join(parts),
+                arrival_ns=np.concatenate([d.arrival_ns + k * period_ns for k in range(times)]),
+                lengths=np.tile(d.lengths, times),
+            )
+        )
+    daqs = []
+    for q in fixture.daqs:
+        cap = q.capture
+        n = int(math.floor((times * period_s - q.start_s) * cap.rate_hz * (1 + 1e-6 * q.clock_ppm)))
+        n = max(1, n)
+        volts = np.tile(cap.volts, (1, -(-n // cap.n)))[:, :n]  # scan after scan
+        daqs.append(replace(q, capture=VoltageCapture(cap.rate_hz, cap.channels, volts)))
+    events = tuple(
+        replace(e, at_s=e.at_s + k * period_s) for k in range(times) for e in fixture.events
+    )
+    return replace(
+        fixture,
+        name=name or f"{fixture.name}x{times}",
+        description=f"{fixture.description} (played {times} times, every {period_s} s)",
+        devices=tuple(devices),
+        daqs=tuple(daqs),
+        events=events,
+        truth={},
+    )
+
+
+def densified(fixture: Fixture, factor: float) -> Fixture:
+    """The fixture with every device sending `factor` times as often, in the same real time.
+
+    The stream is compressed in time by `factor`: each read arrives at ``arrival / factor``,
+    each binary NovAtel frame's GPST is moved to ``origin + (gpst - origin) / factor``
+    (``origin`` the GPST of the fixture's first frame; its CRC recomputed), so that a 10 Hz
+    receiver becomes a 200 Hz one whose times still agree with its arrivals; a DAQ capture
+    is played at ``factor`` times its scan rate; nominal periods and events are divided by
+    `factor`, line rates (baud) multiplied by it. For load tests: the readings' values are
+    the fixture's (an anemometer's propeller then seems to turn `factor` times faster). The
+    truth is dropped.
+
+    Raises
+    ------
+    ConfigError
+        `factor` is not > 0.
+    """
+    from datas.drivers.fake import _novatel_frames, retime_frame
+
+    if not (math.isfinite(factor) and factor > 0):
+        raise ConfigError(f"densified: factor must be > 0, got {factor!r}")
+    origin_ms: int | None = None
+    for d in fixture.devices:
+        for start, _ in _novatel_frames(d.data)[:1] if d.type == "novatel" else []:
+            week = int.from_bytes(d.data[start + 14 : start + 16], "little")
+            ms = int.from_bytes(d.data[start + 16 : start + 20], "little")
+            t = week * 604_800_000 + ms
+            origin_ms = t if origin_ms is None else min(origin_ms, t)
+    devices = []
+    for d in fixture.devices:
+        data = d.data
+        if d.type == "novatel" and origin_ms is not None:
+            buf = bytearray(data)
+            for start, n in _novatel_frames(data):
+                frame = buf[start : start + n]
+                t = int.from_bytes(frame[14:16], "little") * 604_800_000
+                t += int.from_bytes(frame[16:20], "little")
+                t = origin_ms + round((t - origin_ms) / factor)
+                buf[start : start + n] = retime_frame(frame, t // 604_800_000, t % 604_800_000)
+            data = bytes(buf)
+        rec = dict(d.recorder)
+        if "nominal_period_s" in rec:
+            rec["nominal_period_s"] = float(rec["nominal_period_s"]) / factor
+        rec["baud"] = round(d.baud * factor)  # the line carries `factor` times the bytes
+        devices.append(
+            replace(
+                d,
+                data=data,
+                arrival_ns=np.round(d.arrival_ns / factor).astype(np.int64),
+                recorder=rec,
+            )
+        )
+    daqs = [
+        replace(
+            q,
+            capture=VoltageCapture(q.capture.rate_hz * factor, q.capture.channels, q.capture.volts),
+            start_s=q.start_s / factor,
+        )
+        for q in fixture.daqs
+    ]
+    return replace(
+        fixture,
+        name=f"{fixture.name}@{factor:g}x",
+        description=f"{fixture.description} (every device {factor:g} times as often)",
+        devices=tuple(devices),
+        daqs=tuple(daqs),
+        events=tuple(replace(e, at_s=e.at_s / factor) for e in fixture.events),
+        truth={},
     )
 
 

@@ -20,7 +20,25 @@ Faults (:class:`Fault`, :func:`parse_faults`) are injected at stated times of th
 * ``silence`` (tcp): the connection goes silent without closing, as a half-open WLAN link; it
   stays dead, and a new connection is served;
 * ``corrupt``: one byte in the body of each of the next ``count`` frames is flipped (their
-  CRC fails).
+  CRC fails);
+* ``reboot`` (a NovAtel receiver, serial or tcp): the receiver restarts, as after a power
+  glitch, its link untouched: for the first third of ``duration_s`` it sends nothing (it
+  boots; those bytes are lost), for the second third its logs carry a cold-start time (time
+  status UNKNOWN, GPS week 0, seconds since power-up), for the last third a coarse time
+  :data:`REBOOT_COARSE_ERROR_S` early (status COARSE), with no position (INSUFFICIENT_OBS,
+  NONE); then its time is FINESTEERING and right again. The frames are the fixture's own,
+  their header (and CRC) rewritten;
+* ``garbage``: ``count`` random bytes (fixed seed; 65536 by default, a few false frame
+  headers claiming impossible lengths among them) are sent between two reads of the stream,
+  as from a line hit by noise or a device spewing a buffer.
+
+Two faults are the host's, not a device's (device ``host``); the replay injects them into
+the recorder (:mod:`datas.recorder.replay`):
+
+* ``clockstep``: the host's wall clock steps by ``duration_s`` (signed: ``clockstep:host@40+2``,
+  ``clockstep:host@80-2``), as an NTP correction; the monotonic clock does not move;
+* ``diskfull``: from then on the flight file's disk has no more room (writes fail with
+  ``ENOSPC``).
 
 A fixture's analog DAQ (a voltage capture) is served by :class:`DaqReplayDevice` behind the
 :class:`~datas.drivers.daq.DaqBackend` interface the recorder uses for the real PMD-1208FS;
@@ -44,6 +62,7 @@ import socket
 import struct
 import threading
 import time
+from array import array
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -60,6 +79,9 @@ from datas.fixtures_format import FixtureDaq, FixtureDevice
 
 __all__ = [
     "FAULT_KINDS",
+    "HOST",
+    "HOST_FAULTS",
+    "REBOOT_COARSE_ERROR_S",
     "DaqReplayDevice",
     "Fault",
     "Outage",
@@ -67,14 +89,31 @@ __all__ = [
     "ReplayDevice",
     "ScriptedTransport",
     "TcpDevice",
+    "garbage_bytes",
+    "garbage_of",
     "parse_faults",
+    "random_faults",
+    "retime_frame",
 ]
 
-FAULT_KINDS = ("unplug", "drop", "silence", "corrupt")
+FAULT_KINDS = (
+    "unplug", "drop", "silence", "corrupt", "reboot", "garbage", "clockstep", "diskfull"
+)  # fmt: skip
+#: The pseudo-device of the host's own faults.
+HOST = "host"
+#: Fault kinds of the host (device :data:`HOST`), injected into the recorder by the replay.
+HOST_FAULTS = ("clockstep", "diskfull")
+#: How early the time of a rebooted receiver is while its time status is COARSE, s.
+REBOOT_COARSE_ERROR_S = 3.0
+_DEFAULT_DURATION = {"unplug": 2.0, "reboot": 4.0, "clockstep": 2.0}
+_DEFAULT_COUNT = {"corrupt": 3, "garbage": 65536}
 _FAULT = re.compile(
     r"^(?P<kind>[a-z]+):(?P<dev>[A-Za-z][A-Za-z0-9_-]*)@(?P<at>\d+(?:\.\d*)?)"
-    r"(?:\+(?P<dur>\d+(?:\.\d*)?))?(?:x(?P<n>\d+))?$"
+    r"(?:(?P<sign>[+-])(?P<dur>\d+(?:\.\d*)?))?(?:x(?P<n>\d+))?$"
 )
+_POSITION_IDS = frozenset({42, 47, 141, 241, 243, 244})  # BESTPOS PSRPOS RTKPOS *XYZ: status first
+_TIME_UNKNOWN, _TIME_COARSE = 20, 100  # NovAtel time status values
+_INSUFFICIENT_OBS, _POS_NONE = 1, 0
 _HANDSHAKE_QUIET_S = 0.3  # no command for this long after connecting: streaming resumes
 _DRAIN_S = 0.2  # longest wait for the recorder to read what is in flight before an unplug
 
@@ -172,34 +211,52 @@ class Fault:
     Attributes
     ----------
     kind : str
-        ``"unplug"``, ``"drop"``, ``"silence"`` or ``"corrupt"`` (:data:`FAULT_KINDS`).
+        One of :data:`FAULT_KINDS` (module docstring).
     device : str
-        The device.
+        The device, or :data:`HOST` for ``clockstep`` and ``diskfull``.
     at_s : float
         When, s of fixture time from the start.
     duration_s : float
-        ``unplug``: how long the device stays away, s (default 2).
+        ``unplug``: how long the device stays away, s (default 2); ``reboot``: how long the
+        receiver takes to have a valid time again, s (default 4); ``clockstep``: the step of
+        the host's wall clock, s, signed (default +2). Not given (NaN): the kind's default.
     count : int
-        ``corrupt``: frames corrupted (default 3).
+        ``corrupt``: frames corrupted (default 3); ``garbage``: bytes sent (default 65536).
+        Not given (0): the kind's default.
     """
 
     kind: str
     device: str
     at_s: float
-    duration_s: float = 2.0
-    count: int = 3
+    duration_s: float = math.nan
+    count: int = 0
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
             raise ConfigError(
                 f"fault kind must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}"
             )
-        if not (self.at_s >= 0 and self.duration_s >= 0 and self.count >= 1):
-            raise ConfigError(f"fault {self}: times must be >= 0 and count >= 1")
+        if math.isnan(self.duration_s):
+            object.__setattr__(self, "duration_s", _DEFAULT_DURATION.get(self.kind, 2.0))
+        if self.count == 0:
+            object.__setattr__(self, "count", _DEFAULT_COUNT.get(self.kind, 3))
+        host = self.kind in HOST_FAULTS
+        if host != (self.device == HOST):
+            raise ConfigError(
+                f"fault {self}: {self.kind} is a fault of the host, write {self.kind}:{HOST}@S"
+                if host
+                else f"fault {self}: {HOST} has only the faults {', '.join(HOST_FAULTS)}"
+            )
+        dur_ok = self.duration_s != 0 if self.kind == "clockstep" else self.duration_s >= 0
+        if not (self.at_s >= 0 and math.isfinite(self.duration_s) and dur_ok and self.count >= 1):
+            raise ConfigError(
+                f"fault {self}: times must be >= 0 (a clock step not 0) and count >= 1"
+            )
 
     def __str__(self) -> str:
-        extra = f"+{self.duration_s:g}" if self.kind == "unplug" else ""
-        extra += f"x{self.count}" if self.kind == "corrupt" else ""
+        extra = f"+{self.duration_s:g}" if self.kind in ("unplug", "reboot") else ""
+        extra += f"{self.duration_s:+g}" if self.kind == "clockstep" else ""
+        extra += f"x{self.count}" if self.kind in ("corrupt", "garbage") else ""
         return f"{self.kind}:{self.device}@{self.at_s:g}{extra}"
 
 
@@ -210,6 +267,8 @@ def parse_faults(spec: str) -> tuple[Fault, ...]:
     --------
     >>> [str(f) for f in parse_faults("unplug:base@40+2, drop:rover@70, corrupt:rover@95x4")]
     ['unplug:base@40+2', 'drop:rover@70', 'corrupt:rover@95x4']
+    >>> [str(f) for f in parse_faults("reboot:rover@30+4,garbage:rover@50,clockstep:host@60-2")]
+    ['reboot:rover@30+4', 'garbage:rover@50x65536', 'clockstep:host@60-2']
 
     Raises
     ------
@@ -225,11 +284,15 @@ def parse_faults(spec: str) -> tuple[Fault, ...]:
         if m is None:
             raise ConfigError(
                 f"fault {part!r}: expected KIND:DEVICE@SECONDS[+DURATION][xCOUNT], "
-                "e.g. unplug:base@40+2, drop:rover@70, silence:rover@100, corrupt:rover@120x5"
+                "e.g. unplug:base@40+2, drop:rover@70, silence:rover@100, corrupt:rover@120x5, "
+                "reboot:rover@30+4, garbage:rover@50x65536, clockstep:host@60-2, "
+                "diskfull:host@90"
             )
         kw: dict[str, float | int] = {}
         if m.group("dur") is not None:
-            kw["duration_s"] = float(m.group("dur"))
+            if m.group("sign") == "-" and m.group("kind") != "clockstep":
+                raise ConfigError(f"fault {part!r}: only a clock step can be negative")
+            kw["duration_s"] = float(m.group("sign") + m.group("dur"))
         if m.group("n") is not None:
             kw["count"] = int(m.group("n"))
         out.append(Fault(m.group("kind"), m.group("dev"), float(m.group("at")), **kw))  # type: ignore[arg-type]
@@ -243,7 +306,8 @@ class Outage:
     Attributes
     ----------
     device, kind : str
-        The device; the fault's kind, or ``"disconnected"`` when the recorder went away.
+        The device (:data:`HOST` for the host's faults); the fault's kind, or
+        ``"disconnected"`` when the recorder went away.
     start_s : float
         Fixture time the outage began, s.
     end_s : float or None
@@ -251,7 +315,18 @@ class Outage:
     lost : list of (int, int)
         Fixture stream byte ranges ``[start, end)`` never delivered.
     corrupted : list of int
-        Stream offsets of the frames corrupted (``corrupt``).
+        Stream offsets of the frames corrupted (``corrupt``), or of the frame a ``garbage``
+        burst was sent before (a frame straddling that offset is cut by the burst).
+    altered : list of (int, int)
+        Stream byte ranges delivered changed (``reboot``: frames with a cold-start time).
+    returned_s : float or None
+        Fixture time the device was back (plugged in again, its time valid again, the burst
+        over...), s: recording should resume from then. None: as ``end_s``.
+    injected : int
+        Bytes sent that are not the fixture's (``garbage``).
+    lost_from_s : float or None
+        Every reading arriving from this fixture time on may be lost (``diskfull``: the
+        recording stops), s.
     """
 
     device: str
@@ -260,11 +335,20 @@ class Outage:
     end_s: float | None = None
     lost: list[tuple[int, int]] = field(default_factory=list)
     corrupted: list[int] = field(default_factory=list)
+    altered: list[tuple[int, int]] = field(default_factory=list)
+    returned_s: float | None = None
+    injected: int = 0
+    lost_from_s: float | None = None
 
     @property
     def resume_s(self) -> float | None:
         """Fixture seconds from the fault to the stream resuming."""
         return None if self.end_s is None else self.end_s - self.start_s
+
+    @property
+    def back_s(self) -> float | None:
+        """Fixture time the device was back (``returned_s``, else ``end_s``)."""
+        return self.returned_s if self.returned_s is not None else self.end_s
 
     def add_lost(self, start: int, end: int) -> None:
         if end <= start:
@@ -278,7 +362,13 @@ class Outage:
         """Whether stream bytes ``[start, end)`` were lost or corrupted."""
         if any(a < end and start < b for a, b in self.lost):
             return True
+        if any(a < end and start < b for a, b in self.altered):
+            return True
         return any(start <= c < end for c in self.corrupted)
+
+    def hits_time(self, arrival_s: float) -> bool:
+        """Whether a reading arriving at fixture time `arrival_s` may be lost (``diskfull``)."""
+        return self.lost_from_s is not None and arrival_s >= self.lost_from_s
 
 
 def _novatel_frames(data: bytes) -> list[tuple[int, int]]:
@@ -295,6 +385,109 @@ def _novatel_frames(data: bytes) -> list[tuple[int, int]]:
         else:
             i = data.find(b"\xaa\x44\x12", i + 1)
     return out
+
+
+def retime_frame(
+    frame: bytes | bytearray,
+    week: int,
+    ms: int,
+    time_status: int | None = None,
+    *,
+    no_position: bool = False,
+) -> bytes:
+    """A binary NovAtel frame with its header's GPS week and milliseconds (and, optionally, its
+    time status) replaced, its CRC recomputed; ``no_position`` also makes a position log say
+    INSUFFICIENT_OBS, NONE (a receiver that has no fix)."""
+    from datas.drivers.novatel_encode import novatel_crc32
+
+    b = bytearray(frame)
+    while ms < 0:
+        week, ms = week - 1, ms + 604_800_000
+    while ms >= 604_800_000:
+        week, ms = week + 1, ms - 604_800_000
+    if time_status is not None:
+        b[13] = time_status
+    struct.pack_into("<HI", b, 14, max(0, week), ms)
+    if no_position and struct.unpack_from("<H", b, 4)[0] in _POSITION_IDS:
+        struct.pack_into("<II", b, b[3], _INSUFFICIENT_OBS, _POS_NONE)
+    struct.pack_into("<I", b, len(b) - 4, novatel_crc32(bytes(b[:-4])))
+    return bytes(b)
+
+
+def garbage_bytes(n: int, seed: int) -> bytes:
+    """`n` random bytes (seeded), with a false NovAtel frame header claiming an impossible
+    length every 16 KiB (what a parser must resynchronise after)."""
+    rng = np.random.default_rng(seed)
+    g = bytearray(rng.integers(0, 256, n, dtype=np.uint8).tobytes())
+    for i in range(1000, n - 12, 16384):
+        g[i : i + 10] = b"\xaa\x44\x12\x1c" + bytes([1, 0, 0x40, 0]) + struct.pack("<H", 60000)
+    return bytes(g)
+
+
+def garbage_of(f: Fault) -> bytes:
+    """The bytes a ``garbage`` fault sends (seeded by its device and time)."""
+    return garbage_bytes(f.count, (sum(f.device.encode()) << 20) + round(f.at_s * 1000))
+
+
+def random_faults(
+    fixture: Any,
+    seed: int,
+    *,
+    start_s: float = 20.0,
+    end_s: float | None = None,
+    mean_gap_s: float = 150.0,
+    min_gap_s: float = 45.0,
+    host: bool = True,
+) -> tuple[Fault, ...]:
+    """Faults at random times (fixed `seed`) for every device of a fixture, for soak tests.
+
+    Per device, faults come ``min_gap_s`` plus an exponential time of mean ``mean_gap_s``
+    apart, from ``start_s`` to ``end_s`` (default: 10 s before the fixture's end), of the
+    kinds the device can have: a serial receiver is unplugged, corrupted, rebooted or sent
+    garbage; a TCP one also drops and goes silent; a load cell drops, goes silent (TCP) or
+    is unplugged (serial), or is sent garbage; a DAQ is unplugged or goes silent. With
+    `host`, the host's wall clock steps too (by 0.5 to 3 s, either way); never ``diskfull``
+    (it ends the recording).
+    """
+    rng = np.random.default_rng(seed)
+    end = (fixture.duration_s - 10.0) if end_s is None else end_s
+    out: list[Fault] = []
+
+    def times() -> list[float]:
+        t = start_s + float(rng.exponential(mean_gap_s))
+        ts = []
+        while t < end:
+            ts.append(round(t, 1))
+            t += min_gap_s + float(rng.exponential(mean_gap_s))
+        return ts
+
+    for d in fixture.devices:
+        if d.type == "novatel":
+            kinds = ["unplug", "corrupt", "reboot", "garbage"] if d.kind == "serial" else [
+                "drop", "silence", "corrupt", "reboot", "garbage"]  # fmt: skip
+        else:
+            kinds = ["unplug", "garbage"] if d.kind == "serial" else ["drop", "silence", "garbage"]
+        for t in times():
+            k = str(rng.choice(kinds))
+            if k in ("unplug", "reboot"):
+                out.append(Fault(k, d.name, t, round(float(rng.uniform(2.0, 5.0)), 1)))
+            elif k == "corrupt":
+                out.append(Fault(k, d.name, t, count=int(rng.integers(1, 6))))
+            elif k == "garbage":
+                out.append(Fault(k, d.name, t, count=int(rng.integers(1024, 65537))))
+            else:
+                out.append(Fault(k, d.name, t))
+    for q in fixture.daqs:
+        for t in times():
+            if rng.random() < 0.5:
+                out.append(Fault("unplug", q.name, t, round(float(rng.uniform(1.0, 3.0)), 1)))
+            else:
+                out.append(Fault("silence", q.name, t))
+    if host:
+        for t in times():
+            step = float(rng.uniform(0.5, 3.0)) * (1 if rng.random() < 0.5 else -1)
+            out.append(Fault("clockstep", HOST, t, round(step, 2)))
+    return tuple(sorted(out, key=lambda f: (f.at_s, f.device)))
 
 
 # --------------------------------------------------------------------------- replay devices
@@ -333,6 +526,8 @@ class ReplayDevice:
         )
         for f in self.faults:
             self._check_fault(f)
+            if f.kind == "reboot" and device.type != "novatel":
+                raise ConfigError(f"fault {f}: only a NovAtel receiver reboots into a cold start")
         self._thread = threading.Thread(target=self._run, name=f"datas-fake-{device.name}")
         self._stop = threading.Event()
         self._begun = threading.Event()
@@ -349,14 +544,25 @@ class ReplayDevice:
         self._outage: Outage | None = None
         self.outages: list[Outage] = []
         self.commands: list[str] = []
-        self.delivered: list[tuple[float, int]] = []  # (real monotonic s, stream offset end)
+        # (real monotonic s, stream offset end) of each write: compact, for long replays
+        self._delivered_t = array("d")
+        self._delivered_end = array("q")
         self.written_total = 0  # bytes written to clients, replies included
         self.lost_in_flight = 0  # bytes written but lost in the OS buffers at an unplug
         self.connections = 0
         self._frames = (
-            _novatel_frames(device.data) if any(f.kind == "corrupt" for f in self.faults) else []
+            _novatel_frames(device.data)
+            if any(f.kind in ("corrupt", "reboot") for f in self.faults)
+            else []
         )
         self._corrupt_at: dict[int, int] = {}  # flip position -> frame start
+        self._patches: deque[tuple[int, bytes]] = deque()  # (offset, bytes) to send instead
+        self._muted: list[tuple[int, int, Outage]] = []  # stream ranges a reboot never sends
+
+    @property
+    def delivered(self) -> list[tuple[float, int]]:
+        """(real monotonic s, stream offset end) of each write of fixture bytes."""
+        return list(zip(self._delivered_t, self._delivered_end, strict=True))
 
     # ---------------------------------------------------------------- public
 
@@ -428,6 +634,14 @@ class ReplayDevice:
             self._wait(timeout)
 
     def _deliver_chunk(self, off: int, data: bytes) -> None:
+        if self._muted:
+            for a, b, o in self._muted:
+                if a <= off < b:  # a rebooting receiver sends nothing
+                    o.add_lost(off, off + len(data))
+                    return
+            self._muted = [m for m in self._muted if m[1] > off]
+        if self._patches:
+            data = self._patch(off, data)
         if not self._streaming:
             o = self._outage
             if o is None:
@@ -442,6 +656,21 @@ class ReplayDevice:
                 del self._corrupt_at[pos]
             data = bytes(buf)
         self._out.append([off, data])
+
+    def _patch(self, off: int, data: bytes) -> bytes:
+        """`data` (stream bytes from `off`) with the patches that overlap it applied."""
+        buf = bytearray(data)
+        end = off + len(data)
+        p = self._patches
+        for s, new in p:
+            if s >= end:
+                break
+            lo, hi = max(s, off), min(s + len(new), end)
+            if hi > lo:
+                buf[lo - off : hi - off] = new[lo - s : hi - s]
+        while p and p[0][0] + len(p[0][1]) <= end:
+            p.popleft()
+        return bytes(buf)
 
     def _reply(self, data: bytes) -> None:
         if data:
@@ -461,7 +690,8 @@ class ReplayDevice:
                 return
             self.written_total += n
             if off is not None:
-                self.delivered.append((time.monotonic(), off + n))
+                self._delivered_t.append(time.monotonic())
+                self._delivered_end.append(off + n)
             if n < len(data):
                 self._out[0] = [None if off is None else off + n, data[n:]]
                 return
@@ -525,9 +755,20 @@ class ReplayDevice:
 
     def _inject(self, f: Fault, k: int, chunks: list[tuple[int, int, bytes]]) -> None:
         ft = self.fixture_time()
+        pos = chunks[k][1] if k < len(chunks) else len(self.device.data)
+        if f.kind == "reboot":
+            self._reboot(f, pos)
+            return
+        if f.kind == "garbage":
+            o = Outage(self.device.name, "garbage", f.at_s, f.at_s, corrupted=[pos])
+            o.returned_s = f.at_s
+            if self._streaming:  # sent between two reads; with the link down, nobody hears it
+                self._out.append([None, garbage_of(f)])
+                o.injected = f.count
+            self.outages.append(o)
+            return
         if f.kind == "corrupt":
             o = Outage(self.device.name, "corrupt", f.at_s, f.at_s)
-            pos = chunks[k][1] if k < len(chunks) else len(self.device.data)
             frames = [fr for fr in self._frames if fr[0] >= pos][: f.count]
             if not frames:  # not a NovAtel stream: flip bytes 50 apart
                 frames = [
@@ -542,6 +783,8 @@ class ReplayDevice:
             self.outages.append(o)
             return
         o = Outage(self.device.name, f.kind, ft)
+        # back at once after a drop or a silence (the port listens); an unplug, later
+        o.returned_s = f.at_s + (f.duration_s if f.kind == "unplug" else 0.0)
         if self._outage is not None:  # already down: the new fault extends the outage
             self._outage.kind += f"+{f.kind}"
             return
@@ -549,6 +792,38 @@ class ReplayDevice:
         self.outages.append(o)
         self._streaming = False
         self._fault_down(f)
+
+    def _reboot(self, f: Fault, pos: int) -> None:
+        """Mute the receiver while it boots, then rewrite its frames' time (docstring)."""
+        dev = self.device
+        arr = dev.arrival_ns
+        starts = dev.starts
+
+        def offset_at(t_s: float) -> int:
+            j = int(np.searchsorted(arr, round(t_s * 1e9), side="left"))
+            return int(starts[j]) if j < len(arr) else len(dev.data)
+
+        third = f.duration_s / 3
+        boot_end = max(pos, offset_at(f.at_s + third))
+        unknown_end = max(boot_end, offset_at(f.at_s + 2 * third))
+        end = max(unknown_end, offset_at(f.at_s + f.duration_s))
+        o = Outage(dev.name, "reboot", f.at_s, f.at_s + f.duration_s)
+        o.returned_s = f.at_s + f.duration_s
+        self._muted.append((pos, boot_end, o))
+        for start, n in self._frames:
+            if start < boot_end or start >= end:
+                continue
+            frame = dev.data[start : start + n]
+            week, ms = struct.unpack_from("<HI", frame, 14)
+            if start < unknown_end:  # no time at all: seconds since power-up, week 0
+                since = dev.arrival_of(start) / 1e9 - f.at_s
+                new = retime_frame(frame, 0, round(since * 1000), _TIME_UNKNOWN, no_position=True)
+            else:  # a coarse time, early
+                early = round(REBOOT_COARSE_ERROR_S * 1000)
+                new = retime_frame(frame, week, ms - early, _TIME_COARSE, no_position=True)
+            self._patches.append((start, new))
+            o.altered.append((start, start + n))
+        self.outages.append(o)
 
     # ---------------------------------------------------------------- backend
 
@@ -589,7 +864,7 @@ class PtyDevice(ReplayDevice):
     link : Path
         The path the recorder opens (a symlink to the current pty's slave).
     speed, faults
-        As in :class:`ReplayDevice`. Faults: ``unplug``, ``corrupt``.
+        As in :class:`ReplayDevice`. Faults: ``unplug``, ``corrupt``, ``reboot``, ``garbage``.
     """
 
     kind = "serial"
@@ -602,9 +877,10 @@ class PtyDevice(ReplayDevice):
         super().__init__(device, **kw)
 
     def _check_fault(self, f: Fault) -> None:
-        if f.kind not in ("unplug", "corrupt"):
+        if f.kind not in ("unplug", "corrupt", "reboot", "garbage"):
             raise ConfigError(
-                f"fault {f}: a serial device can be unplugged or corrupted, not {f.kind}"
+                f"fault {f}: a serial device can be unplugged, corrupted, rebooted or sent "
+                f"garbage, not {f.kind}"
             )
 
     @property
@@ -688,7 +964,7 @@ class PtyDevice(ReplayDevice):
         self._drop_out()
         unread = self._unread(end)
         if unread and self._outage is not None:
-            last = self.delivered[-1][1] if self.delivered else 0
+            last = self._delivered_end[-1] if self._delivered_end else 0
             self._outage.add_lost(max(0, last - unread), last)
             self.lost_in_flight += unread
         if self._master is not None:
@@ -739,7 +1015,8 @@ class TcpDevice(ReplayDevice):
     port : int
         0 picks a free one (see :attr:`port`).
     speed, faults
-        As in :class:`ReplayDevice`. Faults: ``drop``, ``silence``, ``corrupt``.
+        As in :class:`ReplayDevice`. Faults: ``drop``, ``silence``, ``corrupt``, ``reboot``,
+        ``garbage``.
     """
 
     kind = "tcp"
@@ -752,9 +1029,10 @@ class TcpDevice(ReplayDevice):
         super().__init__(device, **kw)
 
     def _check_fault(self, f: Fault) -> None:
-        if f.kind not in ("drop", "silence", "corrupt"):
+        if f.kind not in ("drop", "silence", "corrupt", "reboot", "garbage"):
             raise ConfigError(
-                f"fault {f}: a TCP device can drop, go silent or be corrupted, not {f.kind}"
+                f"fault {f}: a TCP device can drop, go silent, be corrupted, reboot or be sent "
+                f"garbage, not {f.kind}"
             )
 
     @property
@@ -970,6 +1248,7 @@ class DaqReplayDevice:
                 self._outage.kind += f"+{f.kind}"
             else:
                 self._outage = Outage(self.device.name, f.kind, f.at_s)
+                self._outage.returned_s = f.at_s + (f.duration_s if f.kind == "unplug" else 0.0)
                 self.outages.append(self._outage)
             self._killed.setdefault(self._session, f.kind)
             self._session += 1  # the running scan is dead either way

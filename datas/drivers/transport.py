@@ -12,6 +12,9 @@ lacks for a recorder:
   reading byte by byte is too slow at 115200 baud.
 * A link that went away (USB unplugged, TCP connection closed, pty master closed) raises
   :class:`LinkLostError` from ``read`` or ``write``, one exception type whatever the backend.
+* ``socket://`` keeps the bytes that arrive while the connection is being opened: pyserial's
+  own ``open`` empties the input buffer once connected, which throws away what a SeriaLan
+  (or the load cell behind it, which streams as soon as the link is up) sent in that moment.
 
 A silent link (a half-open WLAN connection) cannot be told from a quiet one here: the
 recorder's watchdog decides that.
@@ -35,6 +38,7 @@ import select
 from typing import Any, Protocol, runtime_checkable
 
 import serial
+from serial.urlhandler.protocol_socket import Serial as _PyserialSocket
 
 from datas.errors import DeviceError
 
@@ -194,6 +198,31 @@ class SerialTransport:
         self.close()
 
 
+class _KeepingSocket(_PyserialSocket):
+    """pyserial's ``socket://`` port, without the input flush at the end of ``open``: the
+    bytes a device sends as soon as the connection is up are not thrown away."""
+
+    _opening = False
+
+    def open(self) -> None:
+        self._opening = True
+        try:
+            super().open()
+        finally:
+            self._opening = False
+
+    def reset_input_buffer(self) -> None:
+        if not self._opening:
+            super().reset_input_buffer()
+
+
+def _serial_for_url(url: str, **kwargs: Any) -> Any:
+    if url.lower().startswith("socket://"):
+        kwargs.pop("exclusive", None)
+        return _KeepingSocket(url, **kwargs)
+    return serial.serial_for_url(url, **kwargs)
+
+
 def open_transport(
     url: str,
     *,
@@ -240,7 +269,7 @@ def open_transport(
     if _SCHEME.match(url) is None and exclusive:
         kwargs["exclusive"] = True
     try:
-        port = serial.serial_for_url(url, **kwargs)
+        port = _serial_for_url(url, **kwargs)
     except (serial.SerialException, OSError, ValueError) as e:
         reason = getattr(e, "strerror", None) or str(e)
         reason = re.sub(

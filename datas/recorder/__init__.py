@@ -5,9 +5,12 @@ receivers, the SY016 load cell; :mod:`~datas.recorder.daq_reader` for the anemom
 one writer thread owning the flight file (:mod:`~datas.recorder.writer`), a bounded queue
 between them that never drops silently (:mod:`~datas.recorder.items`), GNSS readings stamped
 with the receivers' GPST and everything else with the host clock disciplined to GPST
-(:mod:`datas.clock`). Configured by a
+(:mod:`datas.clock`). The flight file is written through :mod:`~datas.recorder.output`
+(room kept in reserve to close it when the disk fills up); the writer measures latencies
+(:mod:`~datas.recorder.latency`) and feeds a live view if asked. Configured by a
 ``FIELD.toml`` (:mod:`~datas.recorder.config`), tested by replaying fixture streams
-(:mod:`~datas.recorder.replay`). Command-line handlers in :mod:`~datas.recorder.cli`.
+(:mod:`~datas.recorder.replay`), with faults (:mod:`datas.drivers.fake`). Command-line
+handlers in :mod:`~datas.recorder.cli`.
 
 The names below are imported on first use, so that ``datas --help`` (which imports
 :mod:`datas.recorder.cli`) stays quick.
@@ -43,12 +46,19 @@ _EXPORTS = {
     "OperatorEvent": "events",
     "make_event": "events",
     "send_event": "events",
+    "LatencyHistogram": "latency",
+    "LatencySummary": "latency",
+    "EmulatedDisk": "output",
+    "OutputError": "output",
+    "OutputFile": "output",
     "DeviceReader": "reader",
     "DeviceSnapshot": "reader",
+    "OutageEffect": "replay",
     "ReplayResult": "replay",
     "compare": "replay",
     "compare_tension": "replay",
     "compare_wind": "replay",
+    "outage_effects": "replay",
     "replay_config": "replay",
     "TimeSource": "timesource",
 }

@@ -9,6 +9,15 @@ are the only functions of ``datas.recorder`` that print; failures are raised as
 the flight file cleanly; a live status screen shows each device (``--no-status``, or a
 non-terminal output, logs to stderr instead). The log goes beside the flight file
 (``NAME.log``).
+
+``--view`` (``datas acquire`` and ``datas replay``) streams the readings to a Rerun viewer as
+they are written: a viewer is spawned (listening on ``--bind``, localhost by default, port
+``--port``), or ``--connect URL`` sends to one elsewhere, ``--save FILE.rrd`` writes a
+recording without a display, ``--serve`` hosts one for viewers to connect to; each of these
+implies ``--view``. The view runs off the recorder's writer through
+:class:`~datas.view.live.LiveViewSink`: a viewer that is slow, absent or closed drops view
+updates, never data. Without the Rerun SDK, the option says so in one line and the recording
+goes on without the view.
 """
 
 from __future__ import annotations
@@ -29,7 +38,9 @@ from typing import TYPE_CHECKING
 from datas.errors import DatasError, DeviceError
 
 if TYPE_CHECKING:
+    from datas.recorder.config import RecorderConfig
     from datas.recorder.daemon import Recorder, RecorderResult, RecorderStatus
+    from datas.recorder.writer import ViewSink
 
 __all__ = ["add_acquire", "add_event", "add_replay", "main"]
 
@@ -107,6 +118,110 @@ def _fmt_ms(x: float | None) -> str:
     return "-" if x is None else f"{x:.3g} ms"
 
 
+# -- live view --------------------------------------------------------------------------
+
+
+def _add_view_options(p: argparse.ArgumentParser) -> None:
+    from datas.view.options import DEFAULT_PORT, LOCALHOST
+
+    g = p.add_argument_group(
+        "live view",
+        "stream the readings to a Rerun viewer as they are written (needs rerun-sdk: "
+        "pip install 'datas[view]'); a slow or absent viewer drops view updates, never data",
+    )
+    g.add_argument(
+        "--view",
+        action="store_true",
+        help="show the readings live: spawn a viewer (listening on --bind:--port), unless "
+        "--connect, --save or --serve says otherwise",
+    )
+    where = g.add_mutually_exclusive_group()
+    where.add_argument(
+        "--connect",
+        metavar="URL",
+        help="send to a viewer already running, e.g. rerun+http://192.168.1.20:9876/proxy",
+    )
+    where.add_argument(
+        "--save", type=Path, metavar="FILE.rrd", help="write a Rerun recording, no display"
+    )
+    where.add_argument(
+        "--serve", action="store_true", help="host the live recording for viewers to connect to"
+    )
+    g.add_argument(
+        "--bind",
+        default=LOCALHOST,
+        metavar="IP",
+        help=f"address a spawned or served viewer listens on (default {LOCALHOST}; 0.0.0.0 "
+        "opens it to the field network)",
+    )
+    g.add_argument(
+        "--port", type=int, default=None, help=f"viewer or server port (default {DEFAULT_PORT})"
+    )
+
+
+def _view_wanted(args: argparse.Namespace) -> bool:
+    return bool(args.view or args.connect or args.save or args.serve)
+
+
+def _live_view(args: argparse.Namespace, cfg: RecorderConfig) -> ViewSink | None:
+    """The live view the options ask for, or None (not asked, or no Rerun SDK: said once)."""
+    if not _view_wanted(args):
+        return None
+    try:
+        import rerun  # noqa: F401
+    except ImportError:
+        print(
+            "datas: --view needs the Rerun SDK (pip install 'datas[view]'); recording without "
+            "the live view",
+            file=sys.stderr,
+            flush=True,
+        )
+        return None
+    from datas.view.live import LiveViewSink
+    from datas.view.options import DEFAULT_PORT, ViewTarget
+
+    target = ViewTarget(
+        save=args.save,
+        connect=args.connect,
+        serve=bool(args.serve),
+        bind=args.bind,
+        port=args.port if args.port is not None else DEFAULT_PORT,
+    )
+    heights = tuple(a.height_m for d in cfg.devices if d.daq is not None for a in d.daq.anemometers)
+    return LiveViewSink(
+        target=target,
+        site=cfg.site,
+        aerostat=cfg.aerostat,
+        name=f"{cfg.flight.name} (live)",
+        heights=heights or (3.0, 5.0, 10.0),
+    )
+
+
+class _ViewWatch:
+    """Says in the log when the live view meets a problem (viewer absent, closed...)."""
+
+    def __init__(self) -> None:
+        self.sink: object | None = None
+        self._said: str | None = None
+
+    def check(self) -> None:
+        st = getattr(self.sink, "stats", None)
+        err = getattr(st, "last_error", None)
+        if err and err != self._said:
+            self._said = err
+            logging.getLogger(_LOGGER).warning(
+                "live view: %s (view updates are dropped; the recording goes on)", err
+            )
+
+
+def _print_view(result: RecorderResult) -> None:
+    st = result.view
+    if st is None:
+        return
+    why = f"; {st.last_error}" if getattr(st, "last_error", None) else ""
+    print(f"  live view: {st.shown} readings shown, {st.dropped} view updates dropped{why}")
+
+
 # -- acquire ----------------------------------------------------------------------------
 
 
@@ -117,30 +232,53 @@ def _cmd_acquire(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.duration is not None and not args.duration > 0:
         raise DatasError(f"--duration must be > 0 s, got {args.duration}")
-    rec = Recorder(cfg, output=args.output)
+    view = _live_view(args, cfg)
+    watch = _ViewWatch()
+    watch.sink = view
+    try:
+        rec = Recorder(cfg, output=args.output, view=view)
+    except BaseException:
+        if view is not None:
+            view.close()
+        raise
     show = _show_status(args)
     stop = threading.Event()
     with _logging(rec.path.with_suffix(".log"), to_stderr=not show) as lines, _signals(stop):
-        rec.start()
+        try:
+            rec.start()
+        except BaseException:
+            if view is not None:
+                view.close()
+            raise
         print(f"recording to {rec.path} (Ctrl-C to stop)", file=sys.stderr, flush=True)
         try:
-            _run(rec, stop, args.duration, show, lines)
+            _run(rec, stop, args.duration, show, lines, watch)
         finally:
             result = rec.stop()
     _print_result(result)
+    _print_view(result)
     if result.errors:
-        raise DeviceError(f"{result.path}: " + "; ".join(result.errors))
+        where = f"{result.path}: "
+        raise DeviceError(
+            "; ".join(e if e.startswith(str(result.path)) else where + e for e in result.errors)
+        )
     return 0
 
 
 def _run(
-    rec: Recorder, stop: threading.Event, duration: float | None, show: bool, lines: _Lines
+    rec: Recorder,
+    stop: threading.Event,
+    duration: float | None,
+    show: bool,
+    lines: _Lines,
+    watch: _ViewWatch,
 ) -> None:
     from datas.recorder.status import render_status
 
     end = None if duration is None else time.monotonic() + duration
 
     def over() -> bool:
+        watch.check()
         return (
             stop.is_set() or rec.failed is not None or (end is not None and time.monotonic() >= end)
         )
@@ -183,6 +321,7 @@ def add_acquire(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--output", type=Path, help="the flight file (default: [output] path)")
     p.add_argument("--no-status", action="store_true", help="no live status screen; log to stderr")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    _add_view_options(p)
     p.set_defaults(handler=_cmd_acquire)
 
 
@@ -199,6 +338,12 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     show = _show_status(args)
     stop = threading.Event()
     state: dict[str, object] = {}
+    watch = _ViewWatch()
+
+    def make_view(cfg: RecorderConfig) -> ViewSink | None:
+        watch.sink = _live_view(args, cfg)
+        return watch.sink  # type: ignore[return-value]
+
     with _logging(out.with_suffix(".log"), to_stderr=not show) as lines, _signals(stop):
         live = None
         if show:
@@ -208,6 +353,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
             live.start()
 
         def on_status(st: RecorderStatus) -> None:
+            watch.check()
             if live is not None:
                 from datas.recorder.status import render_status
 
@@ -224,7 +370,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
         try:
             res = replay(src, out, speed=args.speed, faults=faults, on_start=on_start,
-                         on_status=on_status, stop=stop)  # fmt: skip
+                         on_status=on_status, stop=stop, view=make_view)  # fmt: skip
         finally:
             if live is not None:
                 live.stop()
@@ -271,18 +417,34 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     for o in res.outages:
         lost = sum(b - a for a, b in o.lost)
         resume = "never" if o.resume_s is None else f"resumed after {o.resume_s:.2f} s"
-        extra = f", {len(o.corrupted)} frames corrupted" if o.corrupted else ""
+        extra = f", {len(o.corrupted)} frames corrupted" if o.kind == "corrupt" else ""
+        extra += f", {len(o.altered)} frames with a cold-start time" if o.altered else ""
+        extra += f", {o.injected} garbage bytes sent" if o.injected else ""
         unit = "scans" if o.device in {w.device for w in res.wind} else "bytes"
         print(
             f"  fault {o.kind} on {o.device} at {o.start_s:.2f} s: {resume} "
             f"({o.resume_s / res.speed if o.resume_s is not None else 0:.2f} s real), "
             f"{lost} {unit} lost{extra}"
         )
+        for e in res.effects:
+            if e.outage is o and (e.hit or o.device == "host"):
+                r = "never" if e.resume_s is None else f"{e.resume_s:.2f} s after the return"
+                print(
+                    f"    {e.topic}: {e.lost} of {e.hit} readings hit lost; recording resumed {r}"
+                )
+    _print_view(res.recorder)
     print(f"  datas check: {'ok' if res.check_ok else 'FAILED'}; config: {res.config_path}")
     for v in res.violations:
         print(f"    - {v}")
     if stop.is_set():
         raise DatasError(f"{res.flight}: replay interrupted (the flight file is complete)")
+    if res.recorder.errors:
+        where = f"{res.flight}: "
+        raise DatasError(
+            "; ".join(
+                e if e.startswith(str(res.flight)) else where + e for e in res.recorder.errors
+            )
+        )
     if not res.ok:
         raise DatasError(f"{res.flight}: the replay did not record every reading of {res.fixture}")
     return 0
@@ -311,9 +473,12 @@ def add_replay(sub: argparse._SubParsersAction) -> None:
         const=DEFAULT_FAULTS,
         metavar="SPEC",
         help="inject faults: KIND:DEVICE@S[+DUR][xN], comma-separated, KIND one of unplug, "
-        f"drop, silence, corrupt (no SPEC: {DEFAULT_FAULTS})",
+        "drop, silence, corrupt, reboot (a receiver's cold start: +DUR until its time is "
+        "valid), garbage (xN random bytes), and the host's clockstep:host@S+STEP or -STEP "
+        f"(its wall clock) and diskfull:host@S (no SPEC: {DEFAULT_FAULTS})",
     )
     p.add_argument("--no-status", action="store_true", help="no live status screen")
+    _add_view_options(p)
     p.set_defaults(handler=_cmd_replay)
 
 

@@ -11,7 +11,8 @@ Layout (``examples/FIELD.toml`` is the paper's set-up)::
 
     [flight]    name, date (ISO; default: the UTC date at start), notes
     [output]    path (relative to the config file; {name}, {date}, {time} are filled in),
-                flush_interval_s, chunk_size
+                flush_interval_s, chunk_size, reserve_mb (room kept to close the file on a
+                full disk)
     [site]      the datas.site record (flight-format.md): base_lat_deg, base_lon_deg, ...
     [aerostat]  the datas.aerostat record (default: the paper's aerostat, Table 3)
     [clock]     any field of datas.clock.ClockConfig (reference_path, path_latency_ms, ...)
@@ -139,12 +140,20 @@ class OutputConfig:
         Bytes of messages after which a chunk is closed anyway.
     base_dir : Path
         Folder relative paths are taken from (the config file's).
+    reserve_mb : float
+        Disk space kept beside the flight file (``.NAME.mcap.reserve``) to close it properly
+        if the disk fills up (:mod:`datas.recorder.output`), MB; 0 for none.
     """
 
     path: str = "{date}_{name}.mcap"
     flush_interval_s: float = 1.0
     chunk_size: int = 256 * 1024
     base_dir: Path = field(default=Path("."), compare=False)
+    reserve_mb: float = 8.0
+
+    @property
+    def reserve_bytes(self) -> int:
+        return round(self.reserve_mb * 1024 * 1024)
 
     def resolve(self, name: str, date: str, start: dt.datetime) -> Path:
         """The flight file's path for a recording named `name` starting at `start` (UTC)."""
@@ -576,7 +585,7 @@ def _flight(c: _Checker, data: Mapping[str, Any]) -> FlightSettings:
 
 def _output(c: _Checker, data: Mapping[str, Any], base_dir: Path) -> OutputConfig:
     t = c.table(data, "output")
-    c.unknown(t, ("path", "flush_interval_s", "chunk_size"), "output.")
+    c.unknown(t, ("path", "flush_interval_s", "chunk_size", "reserve_mb"), "output.")
     d = OutputConfig()
     path = c.get(t, "path", "str", d.path, "output.")
     try:
@@ -595,7 +604,8 @@ def _output(c: _Checker, data: Mapping[str, Any], base_dir: Path) -> OutputConfi
         c.error("output.path", f"must name an .mcap file, got {path!r}")
     flush = c.get(t, "flush_interval_s", "float", d.flush_interval_s, "output.", low=0.05, high=10)
     chunk = c.get(t, "chunk_size", "int", d.chunk_size, "output.", low=1024)
-    return OutputConfig(path, flush, chunk, base_dir)
+    reserve = c.get(t, "reserve_mb", "float", d.reserve_mb, "output.", low=0, high=1024)
+    return OutputConfig(path, flush, chunk, base_dir, reserve)
 
 
 def _site(c: _Checker, data: Mapping[str, Any]) -> Site:
@@ -1369,6 +1379,7 @@ def config_to_dict(cfg: RecorderConfig) -> dict[str, Any]:
             "path": cfg.output.path,
             "flush_interval_s": cfg.output.flush_interval_s,
             "chunk_size": cfg.output.chunk_size,
+            "reserve_mb": cfg.output.reserve_mb,
         },
         "site": {k: v for k, v in site.items() if v is not None},
         "aerostat": aerostat,

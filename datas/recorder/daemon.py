@@ -19,6 +19,14 @@
   at the start (provisional) and at the end (method and uncertainty).
 * The writer flushes and fsyncs a chunk at least every ``flush_interval_s``: a crash keeps
   every complete chunk (``datas recover``).
+* The file is written through an :class:`~datas.recorder.output.OutputFile` that keeps room
+  in reserve: when the disk fills up, the recording stops with one message naming the file,
+  and the file is closed properly with everything written until then.
+* A live view (``datas acquire --view``: :class:`~datas.view.live.LiveViewSink`) is given
+  each message as the writer writes it; it never blocks the writer, and is closed at the end.
+* Intervals, watchdogs and stamps use the monotonic clock; the host wall clock gives only the
+  ``publish_time`` of messages. A step of the wall clock (NTP) is logged, and said in the
+  final ``datas.time`` record.
 
 The library never installs signal handlers: ``datas acquire`` (``datas.recorder.cli``) turns
 SIGINT/SIGTERM into :meth:`Recorder.stop`, which closes the file cleanly.
@@ -62,14 +70,17 @@ from datas.recorder.events import (
     write_lock,
 )
 from datas.recorder.items import HOST, STOP, Item, Outbox
+from datas.recorder.latency import LatencySummary
+from datas.recorder.output import Disk, OutputError, OutputFile
 from datas.recorder.reader import DeviceReader, DeviceSnapshot, LinkReader, Opener
 from datas.recorder.timesource import TimeSource
-from datas.recorder.writer import StampStats, WriterThread
+from datas.recorder.writer import StampStats, ViewSink, WriterThread
 
 __all__ = ["Recorder", "RecorderResult", "RecorderStatus"]
 
 _NS = 1_000_000_000
 _LOW_DISK_BYTES = 200 * 1024**2
+_WALL_STEP_NS = 50_000_000  # a change of the wall-monotonic offset this large is a clock step
 
 
 @dataclass(frozen=True)
@@ -133,6 +144,17 @@ class RecorderResult:
         The final ``datas.time`` record.
     errors : tuple of str
         Reader or writer failures (empty when all went well).
+    max_queue_depth : int
+        Most items seen waiting in the writer queue.
+    write_latency, disk_latency : LatencySummary or None
+        Real time from a ``/raw`` chunk's arrival to its being written into the file, and to
+        the fsync of its chunk (chunks arriving after the clock first locked).
+    startup_hold_s : float
+        Longest real time a chunk waited for the clock's first lock at the start.
+    wall_steps : tuple of float
+        Steps of the host wall clock seen, s.
+    view : object or None
+        The live view's final counters (:class:`~datas.view.live.LiveViewStats`), if any.
     """
 
     path: Path
@@ -141,6 +163,12 @@ class RecorderResult:
     stamps: StampStats
     time_info: TimeInfo | None
     errors: tuple[str, ...]
+    max_queue_depth: int = 0
+    write_latency: LatencySummary | None = None
+    disk_latency: LatencySummary | None = None
+    wall_steps: tuple[float, ...] = ()
+    view: object | None = None
+    startup_hold_s: float = 0.0
 
 
 class Recorder:
@@ -164,7 +192,13 @@ class Recorder:
     log : logging.Logger, optional
         Default ``logging.getLogger("datas.recorder")``; no handler is installed.
     sink_factory : callable, optional
-        ``sink_factory(path, **metadata) -> FlightWriter``-like, for tests (a slow disk).
+        ``sink_factory(stream, **metadata) -> FlightWriter``-like, for tests (a slow disk);
+        `stream` is the :class:`~datas.recorder.output.OutputFile` on the flight file.
+    view : ViewSink, optional
+        A live view given every message written (never blocking: a
+        :class:`~datas.view.live.LiveViewSink`); closed by :meth:`stop`.
+    disk : Disk, optional
+        The file system under the flight file (tests: one that fills up).
     """
 
     def __init__(
@@ -178,8 +212,15 @@ class Recorder:
         daq_factory: DaqFactory | None = None,
         log: logging.Logger | None = None,
         sink_factory: Callable[..., FlightWriter] | None = None,
+        view: ViewSink | None = None,
+        disk: Disk | None = None,
     ) -> None:
         self.config = config
+        self._view = view
+        self._disk = disk
+        self._output: OutputFile | None = None
+        self._wall_offset: int | None = None
+        self._wall_steps: list[float] = []
         self._daq_factory = daq_factory
         self._ts = time_source or TimeSource(config.recorder.time_scale)
         self._log = log or logging.getLogger("datas.recorder")
@@ -269,8 +310,17 @@ class Recorder:
         try:
             self._spool = EventSpool(spool)
             leap = leap_seconds_at_gpst(utc_to_gpst_ns(self._ts.wall_ns()))
+            self._output = OutputFile(path, reserve_bytes=cfg.output.reserve_bytes, disk=self._disk)
+            if self._output.reserve_error is not None:
+                self._log.warning(
+                    "%s: no room to keep %.0f MB in reserve (%s): if the disk fills up, the "
+                    "file will end at its last whole record (datas recover finishes it)",
+                    path,
+                    cfg.output.reserve_mb,
+                    self._output.reserve_error,
+                )
             self._sink = self._sink_factory(
-                path,
+                self._output,
                 flight=self.flight_info,
                 site=cfg.site,
                 aerostat=cfg.aerostat,
@@ -280,6 +330,8 @@ class Recorder:
                 chunk_size=cfg.output.chunk_size,
             )
         except BaseException:
+            if self._output is not None:
+                self._output.close()
             remove_lock(folder)
             raise
         self._sink.add_metadata("datas.recorder", self._recorder_record())
@@ -298,6 +350,8 @@ class Recorder:
             events=self._poll_events,
             finish=self._finish,
             log=self._log,
+            view=self._view,
+            output=self._output,
         )
         for d in cfg.devices:
             outbox = Outbox(self._queue, d.name, cfg.recorder.backlog_limit, self._log)
@@ -370,8 +424,13 @@ class Recorder:
                     errors.append("writer queue stayed full at shutdown")
             if not w.join(timeout):
                 errors.append(f"writer thread did not end within {timeout:g} s")
-            if w.failed is not None:
+            if isinstance(w.failed, OutputError):
+                errors.append(str(w.failed))  # logged already, one line naming the file
+            elif w.failed is not None:
                 errors.append(f"writer failed: {type(w.failed).__name__}: {w.failed}")
+            if self._output is not None and not w.alive:
+                self._output.close()  # already closed by the writer, unless it failed
+            view_stats = self._close_view()
             remove_lock(self.path.parent)
             self._stopped = True
             self._result = RecorderResult(
@@ -381,11 +440,40 @@ class Recorder:
                 stamps=w.stamp_stats,
                 time_info=self._time_info,
                 errors=tuple(errors),
+                max_queue_depth=w.max_queue,
+                write_latency=w.write_latency.summary(),
+                disk_latency=w.disk_latency.summary(),
+                wall_steps=tuple(self._wall_steps),
+                view=view_stats,
+                startup_hold_s=w.startup_hold_s,
             )
             for e in errors:
-                self._log.error("%s", e)
+                if not isinstance(w.failed, OutputError) or e != str(w.failed):
+                    self._log.error("%s", e)
             self._log.info("recording stopped: %d messages in %s", w.written, self.path)
             return self._result
+
+    def _close_view(self) -> object | None:
+        """Close the live view (at most a few seconds: a stuck viewer is left behind)."""
+        v = self._view
+        if v is None:
+            return None
+        try:
+            done = v.close(timeout_s=3.0)
+        except Exception as e:  # noqa: BLE001 - the view never fails the recording
+            self._log.warning("live view: could not close it: %s: %s", type(e).__name__, e)
+            return None
+        st = getattr(v, "stats", None)
+        if st is not None:
+            why = f"; last problem: {st.last_error}" if st.last_error else ""
+            self._log.info(
+                "live view: %d readings shown, %d view updates dropped (never data)%s%s",
+                st.shown,
+                st.dropped,
+                why,
+                "" if done else "; the viewer was still busy at the end",
+            )
+        return st
 
     @property
     def failed(self) -> str | None:
@@ -393,6 +481,8 @@ class Recorder:
         w = self._writer
         if w is None or w.failed is None:
             return None
+        if isinstance(w.failed, OutputError):
+            return str(w.failed)
         return f"{type(w.failed).__name__}: {w.failed}"
 
     # ---------------------------------------------------------------- operator events
@@ -449,9 +539,24 @@ class Recorder:
             return None
         return (self._wall.to_wall(host_ns) - gpst_ns_to_utc(est.gpst_ns)) / 1e6
 
+    def _check_wall_step(self) -> None:
+        """Log a step of the host wall clock (NTP): publish times follow it, stamps do not."""
+        off = self._wall.offset_ns
+        last, self._wall_offset = self._wall_offset, off
+        if last is None or abs(off - last) < _WALL_STEP_NS:
+            return
+        step = (off - last) / _NS
+        self._wall_steps.append(step)
+        self._log.warning(
+            "the host wall clock stepped by %+.3f s (NTP?): GPST stamps come from the monotonic "
+            "clock and are not affected; publish_time follows the wall clock",
+            step,
+        )
+
     def _diagnostics(self, final: bool) -> list[Item]:
         now = self._ts.monotonic_ns()
         wall = self._wall.to_wall(now)
+        self._check_wall_step()
         st = self._clock.status(now)
         offset = self._clock_offset_ms(now)
         latency = {p.path: p.latency for p in st.paths}
@@ -480,6 +585,8 @@ class Recorder:
                 "last_gap_s": s.last_gap_s,
                 "gap_s": s.gap_s,
                 "rate_hz": s.rate_hz,
+                "invalid_time": s.invalid_time,
+                "skipped_bytes": s.skipped_bytes,
             }
             path = r.cfg.clock_path
             if path != ref:
@@ -572,6 +679,12 @@ class Recorder:
                 )
             if stats.wall:
                 text += f"; {stats.wall} stamps from the host wall clock"
+        if self._wall_steps:
+            text += (
+                f"; the host wall clock stepped {len(self._wall_steps)} time(s) "
+                f"({', '.join(f'{x:+.3f} s' for x in self._wall_steps)}): publish_time follows "
+                "it, log times do not"
+            )
         info = TimeInfo(leap, text)
         assert self._sink is not None
         self._sink.set_time_info(info)

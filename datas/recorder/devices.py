@@ -69,6 +69,8 @@ class GnssFix:
         The ``datas.GnssPosition`` payload (receiver's ``gps_week``, ``tow_s``).
     summary : str
         Short text for the status screen.
+    time_status : str
+        The header's time status (``"FINESTEERING"``, ``"UNKNOWN"``...).
     """
 
     offset: int
@@ -76,6 +78,7 @@ class GnssFix:
     time_valid: bool
     payload: dict[str, Any] = field(repr=False)
     summary: str = ""
+    time_status: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,6 +210,11 @@ class NovatelAdapter:
     def truncated_frames(self) -> int:
         return self._parser.stats.truncated_frames
 
+    @property
+    def skipped_bytes(self) -> int:
+        """Bytes outside every frame (line ends, prompts, bad frames, garbage)."""
+        return self._parser.stats.unknown_bytes
+
     def _convert(self, readings: list[Any]) -> list[Decoded]:
         out: list[Decoded] = []
         for r in readings:
@@ -219,6 +227,7 @@ class NovatelAdapter:
                         r.time_status in VALID_TIME_STATUS,
                         r.to_gnss_position(),
                         f"{r.lat_deg:.6f} {r.lon_deg:.6f} {r.height_m:.1f} m {r.position_type}",
+                        r.time_status,
                     )
                 )
             elif isinstance(r, NovatelMessage):
@@ -392,9 +401,10 @@ class Sy016Adapter:
     newtons), ``raw`` (the line as sent), and flags beyond the contract's fields:
     ``overload`` (above the cell's capacity: flagged, never clipped),
     ``beyond_safe_overload``, ``extrapolated`` (outside a calibration table). Lines that do
-    not parse (or carry another unit), lines cut by a lost link and a connection's first line
-    when it is the tail of a line (:meth:`_screen`) are counted in :attr:`bad_frames`; their
-    bytes are on ``/raw/<device>`` like every other byte.
+    not parse (or carry another unit), lines cut by a lost link, and a line that is the tail
+    of a line (a connection's first, or the first after bytes that were no reading: noise,
+    garbage; :meth:`_screen`) are counted in :attr:`bad_frames`; their bytes are on
+    ``/raw/<device>`` like every other byte.
 
     Parameters
     ----------
@@ -410,14 +420,17 @@ class Sy016Adapter:
     >>> r = a.feed(b"00 lbf\\r\\nERR 7\\r\\n")  # over capacity: flagged; garbage: counted
     >>> round(r[0].payload["tension_n"], 2), r[0].payload["overload"], a.messages, a.bad_frames
     (400.34, True, 2, 2)
+    >>> r = a.feed(b"\\x93\\x0e!\\r0\\r\\n+0036.85 lbf\\r\\n")  # noise, then "0": a tail
+    >>> [x.payload["raw"] for x in r], a.messages, a.bad_frames
+    (['+0036.85 lbf'], 3, 4)
     """
 
     checks_replies = False
 
     def __init__(self, config: Sy016Config | None = None) -> None:
         self._parser = Sy016Parser(config)
-        self._first: Sy016Reading | None = None  # the session's first line, held
-        self._seen = False
+        self._held: Sy016Reading | None = None  # a line after a gap, until the next
+        self._end: int | None = None  # stream offset after the last reading
         self._cut = 0
 
     @property
@@ -430,35 +443,42 @@ class Sy016Adapter:
     def flush(self) -> list[Decoded]:
         # the link was lost: a line without its end is cut, not a reading (counted bad)
         held = self._screen(self._parser.flush(parse=False))
-        if self._first is not None:
-            held.append(self._first)
-            self._first = None
+        if self._held is not None:
+            held.append(self._held)
+            self._held = None
         return self._convert(held)
 
     def _screen(self, readings: list[Sy016Reading]) -> list[Sy016Reading]:
-        """Hold a connection's first line until the next: shorter, it was cut, not a reading.
+        """Hold a line after a gap until the next: shorter, it was cut, not a reading.
 
-        A connection (a SeriaLan's TCP link reopened) may begin in the middle of a line: its
-        tail (``7.10 lbf`` of ``+0037.10 lbf``) parses, but is not the reading sent. The SY016's
-        lines have a fixed width, so the first line is kept only if it is not shorter than
-        the one after it; otherwise it is counted as a bad line.
+        A connection (a SeriaLan's TCP link reopened) may begin in the middle of a line, and
+        noise or garbage on the line may end just before the tail of one: that tail
+        (``7.10 lbf`` of ``+0037.10 lbf``, or a lone ``0``) parses, but is not the reading
+        sent. The SY016's lines have a fixed width, so a line that does not follow the last
+        reading directly (a connection's first, or one after bytes that were no reading) is
+        kept only if its text (blanks and line end aside: a CR LF split between two reads
+        ends a line at its CR) is not shorter than the next line's; otherwise it is counted
+        as a bad line.
         """
-        if self._seen or not readings:
-            return readings
-        if self._first is None:
-            self._first, readings = readings[0], readings[1:]
-            if not readings:
-                return []
-        self._seen = True
-        first, self._first = self._first, None
-        if first.nbytes < readings[0].nbytes:
-            self._cut += 1
-            return readings
-        return [first, *readings]
+        out: list[Sy016Reading] = []
+        for r in readings:
+            gap = self._end is None or r.offset != self._end
+            self._end = r.end_offset
+            if self._held is not None:
+                h, self._held = self._held, None
+                if len(h.raw.strip()) < len(r.raw.strip()):
+                    self._cut += 1
+                else:
+                    out.append(h)
+            if gap:
+                self._held = r
+            else:
+                out.append(r)
+        return out
 
     @property
     def messages(self) -> int:
-        return self._parser.stats.readings - self._cut - (self._first is not None)
+        return self._parser.stats.readings - self._cut - (self._held is not None)
 
     @property
     def bad_frames(self) -> int:

@@ -13,7 +13,11 @@ The loop (:class:`DeviceReader`):
    bytes after it in the chunk at the line's baud rate (:func:`datas.clock.first_byte_ns`);
    GNSS positions are written with their receiver GPST (``publish_time`` = the chunk's
    arrival on the host wall clock) and every GNSS log with a valid time is fed to the clock;
-   host-stamped readings go to the writer to be stamped by the disciplined clock;
+   a position whose receiver time is not valid (time status below FINE: a receiver that
+   rebooted, or cold-started, and has no GPS time yet) is not written, its bytes kept on
+   ``/raw/<device>``; it is counted (``invalid_time`` in the diagnostics) and the log says
+   when the receiver's time went and came back; host-stamped readings go to the writer to
+   be stamped by the disciplined clock; bad frames are counted and, in bursts, logged;
 4. a link error (unplugged, connection closed) or a silence longer than ``watchdog_s`` (a
    half-open WLAN link) ends the session: the link is closed, the gap starts, and step 1
    runs again; the gap and the reconnection are counted and logged.
@@ -97,6 +101,10 @@ class DeviceSnapshot:
         Start-up commands refused or unanswered, all sessions.
     error : str or None
         The exception that ended the thread, if any.
+    invalid_time : int
+        GNSS positions not written because the receiver's time was not valid.
+    skipped_bytes : int
+        Bytes that were not frames (bad frames, garbage, prompts), all sessions.
     """
 
     name: str
@@ -116,6 +124,8 @@ class DeviceSnapshot:
     gap_s: float | None
     command_failures: int
     error: str | None
+    invalid_time: int = 0
+    skipped_bytes: int = 0
 
 
 class _ChunkLog:
@@ -190,6 +200,7 @@ class LinkReader:
         self._last_gap_ns: int | None = None
         self._lost_at: int | None = None
         self._command_failures = 0
+        self._invalid_time = 0
         self._rate: deque[int] = deque()
         self.error: BaseException | None = None
         self.sessions = 0
@@ -217,6 +228,10 @@ class LinkReader:
         """(messages, bad frames) of all sessions so far; called under the lock."""
         raise NotImplementedError
 
+    def _skipped(self) -> int:
+        """Bytes that were not frames, all sessions so far; called under the lock."""
+        return 0
+
     def snapshot(self) -> DeviceSnapshot:
         """The device's counters now."""
         now = self._ts.monotonic_ns()
@@ -243,6 +258,8 @@ class LinkReader:
                 gap_s=None if self._lost_at is None else (now - self._lost_at) / _NS,
                 command_failures=self._command_failures,
                 error=None if self.error is None else f"{type(self.error).__name__}: {self.error}",
+                invalid_time=self._invalid_time,
+                skipped_bytes=self._skipped(),
             )
 
     # ---------------------------------------------------------------- the loop
@@ -390,7 +407,15 @@ class DeviceReader(LinkReader):
         self._host_key = f"device:{cfg.name}"
         self._messages_done = 0  # of finished sessions
         self._bad_done = 0
+        self._skipped_done = 0
         self._adapter: DeviceAdapter | None = None
+        # a receiver whose time is not valid: since when (host ns), positions not written
+        self._bad_time_since: int | None = None
+        self._bad_time_n = 0
+        # bad frames: last logged totals, and when a burst's summary is due (host ns)
+        self._bad_logged = (0, 0)
+        self._bad_log_due: int | None = None
+        self._bad_log_next = 0
 
     def _counts(self) -> tuple[int, int]:
         a = self._adapter
@@ -405,6 +430,10 @@ class DeviceReader(LinkReader):
     def _disconnect(self, link: Transport) -> None:
         link.close()
 
+    def _skipped(self) -> int:
+        a = self._adapter
+        return self._skipped_done + (int(getattr(a, "skipped_bytes", 0)) if a else 0)
+
     def _end_session(self) -> None:
         a = self._adapter
         if a is None:
@@ -412,7 +441,36 @@ class DeviceReader(LinkReader):
         with self._lock:
             self._messages_done += a.messages
             self._bad_done += a.bad_frames
+            self._skipped_done += int(getattr(a, "skipped_bytes", 0))
             self._adapter = None
+        self._log_bad_frames(self._ts.monotonic_ns(), force=True)
+
+    def _log_bad_frames(self, now: int, *, force: bool = False) -> None:
+        """Log a burst of bad frames once it is over (1 s quiet), at most every 10 s."""
+        with self._lock:
+            _, bad = self._counts()
+            skipped = self._skipped()
+        if bad <= self._bad_logged[0]:
+            return
+        if self._bad_log_due is None:
+            self._bad_log_due = max(now + _NS, self._bad_log_next)
+        if not force and now < self._bad_log_due:
+            return
+        n, k = bad - self._bad_logged[0], skipped - self._bad_logged[1]
+        what = (
+            f"{n} bad frame(s) (failed CRC or framing) among {k} byte(s) that were not frames"
+            if self.cfg.type == "novatel"
+            else f"{n} bad line(s) (not a reading)"
+        )
+        self._log.warning(
+            "%s: %s; decoding resumed at the next good one; every byte is on %s",
+            self.cfg.name,
+            what,
+            self._raw_topic,
+        )
+        self._bad_logged = (bad, skipped)
+        self._bad_log_due = None
+        self._bad_log_next = now + 10 * _NS
 
     def _session(self, t: Transport) -> tuple[str | None, bool, int]:
         """Run one connection.
@@ -448,6 +506,8 @@ class DeviceReader(LinkReader):
                 if data:
                     last_data = now
                     got_data = True
+                    if self._bad_log_due is not None and now >= self._bad_log_due:
+                        self._log_bad_frames(now)
                     for reply in self._chunk(data, now, adapter, chunks):
                         if outstanding is None:
                             continue
@@ -460,6 +520,8 @@ class DeviceReader(LinkReader):
                             self._command_failed(f"{cmd!r} refused: {reply.text}")
                         if not pending:
                             self._commands_done(n_ok, failures)
+                elif self._bad_log_due is not None and now >= self._bad_log_due:
+                    self._log_bad_frames(now)
                 elif now - last_data > watchdog_ns:
                     return (
                         f"silent for {(now - last_data) / _NS:.1f} s (watchdog)",
@@ -482,6 +544,43 @@ class DeviceReader(LinkReader):
             for item in adapter.flush():
                 if not isinstance(item, Reply):
                     self._decoded(item, chunks, now)
+
+    def _time_not_valid(self, item: GnssFix, now: int) -> None:
+        """A position without a valid receiver time: counted, not written (bytes on /raw)."""
+        with self._lock:
+            self._invalid_time += 1
+        self._bad_time_n += 1
+        week = item.payload.get("gps_week")
+        tow = item.payload.get("tow_s")
+        if self._bad_time_since is None:
+            self._bad_time_since = now
+            self._log.warning(
+                "%s: the receiver's time is not valid (time status %s, GPS week %s, %s s): "
+                "its positions are not written until it is (a reboot or a cold start?); their "
+                "bytes are kept on %s",
+                self.cfg.name,
+                item.time_status or "?",
+                week,
+                tow,
+                self._raw_topic,
+            )
+        self._set(
+            text=f"receiver time not valid ({item.time_status or '?'}): "
+            f"{self._bad_time_n} position(s) not written"
+        )
+        self._counted(now, f"{item.summary} [time {item.time_status or '?'}: not written]")
+
+    def _time_valid_again(self, item: GnssFix, now: int) -> None:
+        since = self._bad_time_since
+        assert since is not None
+        text = (
+            f"receiver time valid again ({item.time_status}) after {(now - since) / _NS:.1f} s: "
+            f"{self._bad_time_n} position(s) with an invalid time were not written"
+        )
+        self._log.warning("%s: %s", self.cfg.name, text)
+        self._set(text=text)
+        self._bad_time_since = None
+        self._bad_time_n = 0
 
     def _command_failed(self, text: str) -> None:
         self._log.warning("%s: start-up command %s", self.cfg.name, text)
@@ -515,11 +614,14 @@ class DeviceReader(LinkReader):
             )
         )
         replies: list[Reply] = []
+        bad = adapter.bad_frames
         for item in adapter.feed(data):
             if isinstance(item, Reply):
                 replies.append(item)
             else:
                 self._decoded(item, chunks, host_ns)
+        if adapter.bad_frames > bad and self._bad_log_due is None:
+            self._log_bad_frames(host_ns)  # schedules the burst's summary
         return replies
 
     def _decoded(self, item: GnssFix | GnssLog | HostReading, chunks: _ChunkLog, now: int) -> None:
@@ -530,6 +632,11 @@ class DeviceReader(LinkReader):
             if cfg.discipline and item.time_valid:
                 self._clock.observe(item.gpst_ns, first, 0, path=self._path)
             if isinstance(item, GnssFix):
+                if not item.time_valid:
+                    self._time_not_valid(item, now)
+                    return
+                if self._bad_time_since is not None:
+                    self._time_valid_again(item, now)
                 self._outbox.put(Item(cfg.topic, "datas.GnssPosition", item.payload,
                                       item.gpst_ns, wall, None))  # fmt: skip
                 self._counted(now, item.summary)

@@ -20,7 +20,15 @@ except those whose bytes were lost or corrupted by an injected fault (each
 :class:`~datas.drivers.fake.Outage` lists the exact byte ranges). Likewise every SY016 line
 of a load cell (:func:`compare_tension`), and the anemometers' wind readings must cover the
 capture except inside the outages (:func:`compare_wind`); with the generator's truth in the
-fixture (``[truth]``), stamps and values are checked against it too.
+fixture (``[truth]``), stamps and values are checked against it too. :func:`outage_effects`
+says, for each outage, what it lost and how soon recording resumed after the device was back.
+
+Two faults are the host's (device ``host``): ``clockstep`` steps the recorder's wall clock
+(its :class:`~datas.recorder.timesource.TimeSource`), ``diskfull`` fills the flight file's
+disk (an :class:`~datas.recorder.output.EmulatedDisk`): the recording then stops, and every
+reading from then on counts as lost by that outage.
+
+A live view (``datas replay --view``) is given to the recorder like ``datas acquire``'s.
 """
 
 from __future__ import annotations
@@ -41,6 +49,8 @@ from typing import Any
 import numpy as np
 
 from datas.drivers.fake import (
+    HOST,
+    HOST_FAULTS,
     DaqReplayDevice,
     Fault,
     Outage,
@@ -57,10 +67,14 @@ from datas.gpstime import GPS_EPOCH_POSIX_NS, week_tow_to_gpst_ns
 from datas.recorder._constants import DEFAULT_FAULTS
 from datas.recorder.config import RecorderConfig, dump_config, parse_config
 from datas.recorder.daemon import Recorder, RecorderResult, RecorderStatus
+from datas.recorder.output import EmulatedDisk
+from datas.recorder.timesource import TimeSource
+from datas.recorder.writer import ViewSink
 
 __all__ = [
     "DEFAULT_FAULTS",
     "DeviceComparison",
+    "OutageEffect",
     "ReplayResult",
     "TensionComparison",
     "WindComparison",
@@ -70,6 +84,7 @@ __all__ = [
     "daq_stamp_errors_ms",
     "expected_lines",
     "expected_positions",
+    "outage_effects",
     "replay",
     "replay_config",
     "start_devices",
@@ -235,6 +250,41 @@ class WindComparison:
 
 
 @dataclass(frozen=True)
+class OutageEffect:
+    """What one outage did to one topic.
+
+    Attributes
+    ----------
+    outage : Outage
+    device, topic : str
+        The readings concerned (a host outage has one effect per device's topic).
+    hit : int
+        Readings whose bytes (or samples) the outage touched.
+    lost : int
+        Of those, readings not in the flight file.
+    resume_s : float or None
+        Fixture seconds from the device's return (:attr:`Outage.back_s`) to the arrival of
+        the first reading recorded after it; None if none was (or the device never came
+        back).
+    """
+
+    outage: Outage
+    device: str
+    topic: str
+    hit: int
+    lost: int
+    resume_s: float | None
+
+    def __str__(self) -> str:
+        o = self.outage
+        r = "never" if self.resume_s is None else f"{self.resume_s:.2f} s after the return"
+        return (
+            f"{o.kind} on {o.device} at {o.start_s:.1f} s: {self.topic}: {self.lost} of "
+            f"{self.hit} readings hit lost; recording resumed {r}"
+        )
+
+
+@dataclass(frozen=True)
 class ReplayResult:
     """What :func:`replay` did.
 
@@ -258,6 +308,8 @@ class ReplayResult:
         The load cells (``sy016`` devices).
     wind : tuple of WindComparison
         The anemometers of the DAQs.
+    effects : tuple of OutageEffect
+        Per outage and topic: what was lost, how soon recording resumed.
     """
 
     flight: Path
@@ -272,6 +324,7 @@ class ReplayResult:
     wall_s: float
     tension: tuple[TensionComparison, ...] = ()
     wind: tuple[WindComparison, ...] = ()
+    effects: tuple[OutageEffect, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -383,6 +436,8 @@ def start_devices(
     faults = tuple(faults)
     names = set(fixture.names)
     for f in faults:
+        if f.device == HOST and f.kind in HOST_FAULTS:
+            continue  # the replay injects them into the recorder
         if f.device not in names:
             raise ConfigError(
                 f"fault {f}: the fixture has no device {f.device!r} ({', '.join(sorted(names))})"
@@ -418,6 +473,7 @@ def replay(
     stop: threading.Event | None = None,
     status_interval_s: float = 0.5,
     connect_timeout_s: float = 15.0,
+    view: ViewSink | Callable[[RecorderConfig], ViewSink | None] | None = None,
 ) -> ReplayResult:
     """Play a fixture to the recorder and compare the flight file with the fixture.
 
@@ -443,6 +499,9 @@ def replay(
         Set it to end the replay early (the flight file is still closed cleanly).
     connect_timeout_s : float
         Longest wait for the recorder to connect to every device, s.
+    view : ViewSink or callable, optional
+        A live view for the recorder (``datas replay --view``), or a function of the
+        generated configuration that makes one (or returns None).
 
     Returns
     -------
@@ -463,8 +522,14 @@ def replay(
     output.parent.mkdir(parents=True, exist_ok=True)
     workdir = Path(tempfile.mkdtemp(prefix="datas-replay-"))
     stop = stop or threading.Event()
+    faults = tuple(faults)
+    host_faults = sorted((f for f in faults if f.device == HOST), key=lambda f: f.at_s)
+    host_outages: list[Outage] = []
+    disk = EmulatedDisk() if any(f.kind == "diskfull" for f in host_faults) else None
     devices: dict[str, ReplayDevice | DaqReplayDevice] = {}
     recorder: Recorder | None = None
+    sink: ViewSink | None = None
+    started = False
     try:
         devices = start_devices(fixture, workdir, speed=speed, faults=faults)
         cfg = replay_config(fixture, {n: d.url for n, d in devices.items()}, output, speed=speed)
@@ -477,8 +542,12 @@ def replay(
         def daq_factory(dcfg: Any) -> Any:
             return daqs[dcfg.name].backend()
 
-        recorder = Recorder(cfg, output=output, overwrite=True, log=log, daq_factory=daq_factory)
+        ts = TimeSource(cfg.recorder.time_scale)
+        sink = _view_sink(view, cfg)
+        recorder = Recorder(cfg, output=output, overwrite=True, log=log, daq_factory=daq_factory,
+                            time_source=ts, disk=disk, view=sink)  # fmt: skip
         recorder.start()
+        started = True
         deadline = time.monotonic() + connect_timeout_s
         for name, dev in devices.items():
             while not dev.ready.wait(0.05):
@@ -501,6 +570,10 @@ def replay(
         bytes_done_at: float | None = None
         while not stop.is_set():
             now = time.monotonic()
+            while host_faults and t0 + host_faults[0].at_s / speed <= now:
+                host_outages.append(_host_fault(host_faults.pop(0), ts, disk, speed))
+            if recorder.failed is not None:  # the disk is full: the recording is over
+                break
             while events and t0 + events[0].at_s / speed <= now:
                 e = events.pop(0)
                 host = ts.from_real(round((t0 + e.at_s / speed) * 1e9))
@@ -522,23 +595,30 @@ def replay(
             if all(d.done.is_set() for d in devices.values()) and not events:
                 break
             stop.wait(0.02)
-        _wait_read(recorder, devices, stop)
+        if recorder.failed is None:
+            _wait_read(recorder, devices, stop)
         result = recorder.stop()
         recorder = None
     finally:
         if recorder is not None:
-            recorder.stop()
+            if started:
+                recorder.stop()
+            elif sink is not None:
+                sink.close()
         for dev in devices.values():
             dev.stop()
         shutil.rmtree(workdir, ignore_errors=True)
     for name, dev in devices.items():
         if dev.error is not None:
             raise DatasError(f"replay: fake device {name} failed: {dev.error}")
-    outages = tuple(o for d in devices.values() for o in d.outages)
-    comparisons = compare(output, fixture, outages, result)
-    tension = compare_tension(output, fixture, outages, result)
+    outages = tuple(o for d in devices.values() for o in d.outages) + tuple(host_outages)
+    gnss = _gnss_match(output, fixture)
+    cells = _tension_match(output, fixture)
+    comparisons = compare(output, fixture, outages, result, _matched=gnss)
+    tension = compare_tension(output, fixture, outages, result, _matched=cells)
     scans = {n: tuple(d.scan_starts) for n, d in daqs.items()}
     wind = compare_wind(output, fixture, outages, scans)
+    effects = outage_effects(output, fixture, outages, _gnss=gnss, _cells=cells)
     report = check_flight(output)
     return ReplayResult(
         flight=output,
@@ -553,7 +633,35 @@ def replay(
         wall_s=time.monotonic() - t_start,
         tension=tension,
         wind=wind,
+        effects=effects,
     )
+
+
+def _view_sink(
+    view: ViewSink | Callable[[RecorderConfig], ViewSink | None] | None, cfg: RecorderConfig
+) -> ViewSink | None:
+    if view is None or hasattr(view, "submit"):
+        return view  # type: ignore[return-value]
+    return view(cfg)  # type: ignore[operator]
+
+
+#: Readings that arrived this long before the disk filled may still have been in the
+#: recorder (held for the clock to stamp them, or queued): fixture s, at least; and
+#: :data:`_IN_FLIGHT_REAL_S` of real time.
+_IN_FLIGHT_S = 2.0
+_IN_FLIGHT_REAL_S = 0.5
+
+
+def _host_fault(f: Fault, ts: TimeSource, disk: EmulatedDisk | None, speed: float) -> Outage:
+    """Inject a host fault into the recorder; what it did."""
+    if f.kind == "clockstep":
+        ts.step_wall(round(f.duration_s * 1e9))
+        return Outage(HOST, "clockstep", f.at_s, f.at_s, returned_s=f.at_s)
+    assert f.kind == "diskfull" and disk is not None
+    disk.fill()
+    # what had not been written yet is lost with what comes after
+    margin = max(_IN_FLIGHT_S, _IN_FLIGHT_REAL_S * speed)
+    return Outage(HOST, "diskfull", f.at_s, None, lost_from_s=max(0.0, f.at_s - margin))
 
 
 def _wait_read(
@@ -597,11 +705,162 @@ def _last_diagnostics(path: Path, names: Iterable[str]) -> dict[str, dict[str, A
     return out
 
 
+@dataclass
+class _Matched:
+    """A device's expected readings matched with the flight file's."""
+
+    topic: str
+    keys: list[Any]  # per expected reading: GPST ns (positions), raw text (tension lines)
+    starts: np.ndarray  # stream offset of each expected reading's first byte
+    ends: np.ndarray  # and of the byte after its last
+    arrival_s: np.ndarray  # fixture time its last byte arrived
+    recorded: np.ndarray  # bool: in the flight file
+    rec: list[Any]  # the flight file's readings (per type)
+    pairs: list[tuple[int, int]]  # (expected index, recorded index)
+
+
+def _arrivals_s(dev: FixtureDevice, ends: np.ndarray) -> np.ndarray:
+    """Fixture time the read holding byte ``end - 1`` arrived, for each end offset."""
+    if not len(ends):
+        return np.zeros(0)
+    cum = np.cumsum(dev.lengths)
+    k = np.searchsorted(cum, np.maximum(ends - 1, 0), side="right")
+    return dev.arrival_ns[np.clip(k, 0, len(cum) - 1)] / 1e9
+
+
+def _affected(mt: _Matched, outages: Iterable[Outage], device: str | None = None) -> np.ndarray:
+    """Whether each expected reading of a device was touched by one of the outages (its own,
+    and the host's; all of them when `device` is None): :meth:`Outage.hits`, vectorised."""
+    a, b, t = mt.starts, mt.ends, mt.arrival_s
+    out = np.zeros(len(a), dtype=bool)
+    for o in outages:
+        if device is not None and o.device not in (device, HOST):
+            continue
+        for lo, hi in (*o.lost, *o.altered):
+            out |= (a < hi) & (b > lo)
+        for c in o.corrupted:
+            out |= (a <= c) & (c < b)
+        if o.lost_from_s is not None:
+            out |= t >= o.lost_from_s
+    return out
+
+
+def _gnss_match(path: Path, fixture: Fixture) -> dict[str, _Matched]:
+    """Each GNSS receiver's positions: the fixture's own frames vs the flight file's."""
+    gnss = [d for d in fixture.devices if d.type == "novatel"]
+    topic_of = {d.name: str(d.recorder.get("topic", f"/gnss/{d.name}/position")) for d in gnss}
+    recorded = _recorded(path, set(topic_of.values()))
+    out = {}
+    for d in gnss:
+        exp = expected_positions(d)
+        rec = recorded[topic_of[d.name]]
+        rec_set = {g for g, _ in rec}
+        keys = [week_tow_to_gpst_ns(r.gps_week, r.tow_s) for r in exp]
+        starts = np.array([r.offset for r in exp], dtype=np.int64)
+        ends = np.array([r.offset + len(r.raw) for r in exp], dtype=np.int64)
+        out[d.name] = _Matched(
+            topic_of[d.name], keys, starts, ends, _arrivals_s(d, ends),
+            np.array([g in rec_set for g in keys], dtype=bool), rec, [],
+        )  # fmt: skip
+    return out
+
+
+def _tension_match(path: Path, fixture: Fixture) -> dict[str, _Matched]:
+    """Each load cell's lines: the fixture's vs the flight file's, aligned in stream order.
+
+    The flight file's readings are put in arrival order by their log time (GPST, from the
+    monotonic clock: a step of the host's wall clock does not reorder them), then aligned
+    with the fixture's lines by their text (``raw``): with the fixture's GPST origin, each
+    to the line of the same text that arrived nearest its stamp (within
+    :data:`_MATCH_WINDOW_S`; a looped fixture repeats its lines), else as the longest
+    common subsequence (:class:`difflib.SequenceMatcher`).
+    """
+    cells = [d for d in fixture.devices if d.type == "sy016"]
+    if not cells:
+        return {}
+    cfg = _device_configs(fixture)
+    out = {}
+    for d in cells:
+        dc = cfg.device(d.name)
+        exp = expected_lines(d, dc.loadcell)
+        rec = []
+        for m in iter_raw_messages(path, {dc.topic}):
+            p = json.loads(m.data)
+            rec.append((m.publish_time, m.log_time - GPS_EPOCH_POSIX_NS, p))
+        rec.sort(key=lambda x: (x[1], x[0]))
+        ends = np.array([r.end_offset for r in exp], dtype=np.int64)
+        arrival = _arrivals_s(d, ends)
+        origin = fixture.arrival_origin_gpst_ns
+        if origin is not None:
+            pairs = _match_in_time(
+                [r.raw for r in exp], arrival,
+                [str(p["raw"]) for _, _, p in rec], [(g - origin) / 1e9 for _, g, _ in rec],
+            )  # fmt: skip
+        else:
+            sm = difflib.SequenceMatcher(
+                None, [r.raw for r in exp], [str(p["raw"]) for _, _, p in rec], autojunk=False
+            )
+            pairs = [(b.a + k, b.b + k) for b in sm.get_matching_blocks() for k in range(b.size)]
+        got = np.zeros(len(exp), dtype=bool)
+        for i, _ in pairs:
+            got[i] = True
+        out[d.name] = _Matched(
+            dc.topic, [r.raw for r in exp], np.array([r.offset for r in exp], dtype=np.int64),
+            ends, arrival, got, rec, pairs,
+        )  # fmt: skip
+    return out
+
+
+#: A recorded reading is matched with a fixture line of its text that arrived this near its
+#: stamp (fixture s): stamps are good to tens of ms, bursts late by well under a second, a
+#: busy replay at high speed a few seconds of fixture time.
+_MATCH_WINDOW_S = 10.0
+
+
+def _match_in_time(
+    exp_keys: list[str], exp_t: np.ndarray, rec_keys: list[str], rec_t: list[float]
+) -> list[tuple[int, int]]:
+    """(expected, recorded) pairs: each recorded reading with the unmatched expected one of
+    its key nearest in time (after the median offset of a first pass), within the window."""
+    by_key: dict[str, list[int]] = {}
+    for i, k in enumerate(exp_keys):
+        by_key.setdefault(k, []).append(i)  # in arrival order
+
+    def one_pass(offset: float) -> list[tuple[int, int]]:
+        used = np.zeros(len(exp_keys), dtype=bool)
+        pairs = []
+        for j, (k, t) in enumerate(zip(rec_keys, rec_t, strict=True)):
+            cand = by_key.get(k)
+            if not cand:
+                continue
+            want = t + offset
+            times = exp_t[cand]
+            lo = int(np.searchsorted(times, want - _MATCH_WINDOW_S, side="left"))
+            hi = int(np.searchsorted(times, want + _MATCH_WINDOW_S, side="right"))
+            best = None
+            for c in range(lo, hi):
+                i = cand[c]
+                if not used[i] and (best is None or abs(exp_t[i] - want) < abs(exp_t[best] - want)):
+                    best = i
+            if best is not None:
+                used[best] = True
+                pairs.append((best, j))
+        return pairs
+
+    first = one_pass(0.0)
+    if not first:
+        return first
+    offset = float(np.median([exp_t[i] - rec_t[j] for i, j in first]))
+    return sorted(one_pass(offset))
+
+
 def compare(
     flight: str | Path,
     fixture: Fixture,
     outages: Iterable[Outage] = (),
     result: RecorderResult | None = None,
+    *,
+    _matched: dict[str, _Matched] | None = None,
 ) -> tuple[DeviceComparison, ...]:
     """Match the GNSS positions of a flight file with a fixture's own frames.
 
@@ -621,28 +880,27 @@ def compare(
     """
     path = Path(flight)
     outages = tuple(outages)
-    gnss = [d for d in fixture.devices if d.type == "novatel"]
-    topic_of = {d.name: str(d.recorder.get("topic", f"/gnss/{d.name}/position")) for d in gnss}
-    recorded = _recorded(path, set(topic_of.values()))
-    diags = _last_diagnostics(path, [d.name for d in gnss])
+    matched = _matched if _matched is not None else _gnss_match(path, fixture)
+    diags = _last_diagnostics(path, list(matched))
     snaps = {s.name: s for s in result.devices} if result is not None else {}
     out = []
-    for d in gnss:
-        exp = expected_positions(d)
-        mine = [o for o in outages if o.device == d.name]
-        rec = recorded[topic_of[d.name]]
+    for d in fixture.devices:
+        if d.name not in matched:
+            continue
+        mt = matched[d.name]
+        rec = mt.rec
         rec_set = {g for g, _ in rec}
         stamp_errors = sum(1 for g, lt in rec if g != lt)
-        exp_g = [week_tow_to_gpst_ns(r.gps_week, r.tow_s) for r in exp]
-        affected = [any(o.hits(r.offset, r.offset + len(r.raw)) for o in mine) for r in exp]
-        missing = [g not in rec_set for g in exp_g]
+        exp_g = mt.keys
+        affected = _affected(mt, outages, d.name).tolist()
+        missing = [not r for r in mt.recorded]
         s = snaps.get(d.name)
         dg = diags.get(d.name, {})
         out.append(
             DeviceComparison(
                 device=d.name,
-                topic=topic_of[d.name],
-                expected=len(exp),
+                topic=mt.topic,
+                expected=len(exp_g),
                 recorded=len(rec),
                 affected=sum(affected),
                 missing=sum(missing),
@@ -690,6 +948,8 @@ def compare_tension(
     fixture: Fixture,
     outages: Iterable[Outage] = (),
     result: RecorderResult | None = None,
+    *,
+    _matched: dict[str, _Matched] | None = None,
 ) -> tuple[TensionComparison, ...]:
     """Match a flight file's tension readings with the fixture's SY016 lines.
 
@@ -703,28 +963,17 @@ def compare_tension(
         return ()
     path = Path(flight)
     outages = tuple(outages)
-    cfg = _device_configs(fixture)
+    matched = _matched if _matched is not None else _tension_match(path, fixture)
     snaps = {s.name: s for s in result.devices} if result is not None else {}
     diags = _last_diagnostics(path, [d.name for d in cells])
     truth = _truth_table(fixture.truth_path("tension"))
     origin = fixture.arrival_origin_gpst_ns
     out = []
     for d in cells:
-        dc = cfg.device(d.name)
-        exp = expected_lines(d, dc.loadcell)
-        mine = [o for o in outages if o.device == d.name]
-        affected = [any(o.hits(r.offset, r.end_offset) for o in mine) for r in exp]
-        rec = []
-        for m in iter_raw_messages(path, {dc.topic}):
-            p = json.loads(m.data)
-            rec.append((m.publish_time, m.log_time - GPS_EPOCH_POSIX_NS, p))
-        rec.sort(key=lambda x: (x[0], x[1]))
-        sm = difflib.SequenceMatcher(
-            None, [r.raw for r in exp], [str(p["raw"]) for _, _, p in rec], autojunk=False
-        )
-        pairs = [(b.a + k, b.b + k) for b in sm.get_matching_blocks() for k in range(b.size)]
-        got = {i for i, _ in pairs}
-        missing = [i not in got for i in range(len(exp))]
+        mt = matched[d.name]
+        exp, rec, pairs = mt.keys, mt.rec, mt.pairs
+        affected = _affected(mt, outages, d.name).tolist()
+        missing = [not r for r in mt.recorded]
         stamp_err = late = value_err = None
         # the truth has a row per reading of the generated stream (an excerpt's are the first)
         if truth is not None and origin is not None and len(truth["t_s"]) >= len(exp) and pairs:
@@ -740,7 +989,7 @@ def compare_tension(
         out.append(
             TensionComparison(
                 device=d.name,
-                topic=dc.topic,
+                topic=mt.topic,
                 expected=len(exp),
                 recorded=len(rec),
                 affected=sum(affected),
@@ -854,6 +1103,7 @@ def compare_wind(
         dq = cfg.device(q.name).daq
         assert dq is not None
         lost = [(a, b) for o in outages if o.device == q.name for a, b in o.lost]
+        lost_from = [o.lost_from_s for o in outages if o.lost_from_s is not None]
         for a in dq.anemometers:
             res: dict[str, Any] = {}
             for kind, width in (("speed", 0.2), ("direction", 2.0)):
@@ -870,6 +1120,7 @@ def compare_wind(
                 centre = np.where(known, [q.time_of(c) for c in np.nan_to_num(cols)], ts)
                 lo, hi = q.start_s + 2 * width, q.duration_s - 2 * width
                 windows = [(q.time_of(x) - 2 * width, q.time_of(y) + 2 * width) for x, y in lost]
+                windows += [(t - 2 * width, math.inf) for t in lost_from]
                 gaps = _uncovered(centre, width, lo, hi, 0.02 * width)
                 res[f"{kind}_n"] = int(ts.size)
                 res[f"{kind}_gap"] = float(sum(b - a for a, b in gaps))
@@ -901,6 +1152,76 @@ def compare_wind(
                     stamp_error_ms=res.get("speed_stamp"),
                 )
             )
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------- outages
+
+
+def outage_effects(
+    flight: str | Path,
+    fixture: Fixture,
+    outages: Iterable[Outage],
+    *,
+    _gnss: dict[str, _Matched] | None = None,
+    _cells: dict[str, _Matched] | None = None,
+) -> tuple[OutageEffect, ...]:
+    """What each outage lost, and how soon recording resumed after the device was back.
+
+    For a byte device, a reading is *hit* by an outage when its bytes were lost, corrupted
+    or altered by it (or it arrived after a ``diskfull``), *lost* when it is also missing
+    from the flight file; recording *resumed* at the arrival of the first reading recorded
+    after the device's return (:attr:`Outage.back_s`). For a DAQ, the readings are its wind
+    speeds (0.2 s each): those the lost scans amount to, and the first speed recorded after
+    the return (by its stamp, with the fixture's ``arrival_origin_gpst_ns``).
+    """
+    path = Path(flight)
+    outages = tuple(outages)
+    gnss = _gnss if _gnss is not None else _gnss_match(path, fixture)
+    cells = _cells if _cells is not None else _tension_match(path, fixture)
+    matched = {**gnss, **cells}
+    origin = fixture.arrival_origin_gpst_ns
+    out: list[OutageEffect] = []
+    wind_t: dict[str, np.ndarray] = {}
+    for o in outages:
+        names = [o.device] if o.device != HOST else list(fixture.names)
+        for name in names:
+            if name in matched:
+                mt = matched[name]
+                hit = _affected(mt, (o,))
+                lost = int((hit & ~mt.recorded).sum())
+                resume = None
+                back = o.back_s
+                if back is not None:
+                    after = mt.arrival_s[mt.recorded & (mt.arrival_s >= back - 1e-9)]
+                    resume = float(after.min() - back) if len(after) else None
+                out.append(OutageEffect(o, name, mt.topic, int(hit.sum()), lost, resume))
+                continue
+            q = next((x for x in fixture.daqs if x.name == name), None)
+            if q is None or origin is None:
+                continue
+            dq = _device_configs(fixture).device(name).daq
+            if dq is None or not dq.anemometers:
+                continue
+            topic = f"/wind/{dq.anemometers[0].label}/speed"
+            if topic not in wind_t:
+                wind_t[topic] = np.array(
+                    [(m.log_time - GPS_EPOCH_POSIX_NS - origin) / 1e9
+                     for m in iter_raw_messages(path, {topic})]
+                )  # fmt: skip
+            t = wind_t[topic]
+            if o.lost_from_s is not None:
+                hit_n = int(max(0.0, q.duration_s - o.lost_from_s) / 0.2)
+                lost_n = max(0, hit_n - int((t >= o.lost_from_s).sum()))
+            else:
+                cols = sum(b - a for a, b in o.lost)
+                hit_n = lost_n = round(cols / (q.rate_hz * 0.2))
+            back = o.back_s
+            resume = None
+            if back is not None:
+                after = t[t >= back - 0.1]
+                resume = max(0.0, float(after.min() - back)) if len(after) else None
+            out.append(OutageEffect(o, name, topic, hit_n, lost_n, resume))
     return tuple(out)
 
 

@@ -8,6 +8,11 @@ runs ``N`` times faster than the real one: everything the daemon measures in hos
 (stamps, watchdogs, back-off, the 1 Hz diagnostics) then keeps the fixture's own pace.
 Disk flushes and command-reply timeouts stay in real time: they are about the machine, not
 the recording.
+
+The wall clock can be stepped (:meth:`TimeSource.step_wall`), as NTP steps a host's clock: the
+replay's ``clockstep`` fault. Nothing the recorder times or stamps uses the wall clock (only
+the flight file's ``publish_time`` does): intervals, watchdogs and the GPST clock are on the
+monotonic clock.
 """
 
 from __future__ import annotations
@@ -36,11 +41,14 @@ class TimeSource:
     >>> fast = TimeSource(scale=10.0)
     >>> fast.real_s(1.0)  # one host second passes in 0.1 real seconds
     0.1
+    >>> w = ts.wall_ns(); ts.step_wall(2_000_000_000); 1.9e9 < ts.wall_ns() - w < 2.1e9
+    True
     """
 
     scale: float = 1.0
     _real0: int = field(default_factory=time.monotonic_ns, repr=False, compare=False)
     _wall0: int = field(default_factory=time.time_ns, repr=False, compare=False)
+    _wall_step: list[int] = field(default_factory=lambda: [0], repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (self.scale > 0 and self.scale < float("inf")):
@@ -57,15 +65,29 @@ class TimeSource:
             return real_monotonic_ns
         return self._real0 + round((real_monotonic_ns - self._real0) * self.scale)
 
+    def to_real(self, host_ns: int) -> int:
+        """Real ``time.monotonic_ns()`` of a host monotonic instant (inverse of from_real)."""
+        if self.scale == 1.0:
+            return host_ns
+        return self._real0 + round((host_ns - self._real0) / self.scale)
+
     def monotonic_ns(self) -> int:
         """Host monotonic ns now."""
         return self.from_real(time.monotonic_ns())
 
     def wall_ns(self) -> int:
-        """Host wall-clock ns (POSIX UTC) now, on the same scale."""
+        """Host wall-clock ns (POSIX UTC) now, on the same scale (with any step)."""
         if self.scale == 1.0:
-            return time.time_ns()
-        return self._wall0 + round((time.monotonic_ns() - self._real0) * self.scale)
+            return time.time_ns() + self._wall_step[0]
+        return (
+            self._wall0
+            + round((time.monotonic_ns() - self._real0) * self.scale)
+            + self._wall_step[0]
+        )
+
+    def step_wall(self, step_ns: int) -> None:
+        """Step the wall clock by `step_ns` (an NTP step; the monotonic clock does not move)."""
+        self._wall_step[0] += int(step_ns)
 
     def real_s(self, host_s: float) -> float:
         """Real seconds that `host_s` host seconds take."""

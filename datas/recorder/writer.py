@@ -14,25 +14,39 @@ At the end (the :data:`~datas.recorder.items.STOP` item, put after every reader 
 writes the last diagnostics, releases every held item (with the best stamp the clock can give,
 or the host wall clock when the clock never saw a GNSS log), records ``datas.time`` and closes
 the file.
+
+After each message is written it is handed to the live view, if any (``view.submit(topic,
+gpst_ns, payload)``: :class:`~datas.view.live.LiveViewSink`, which never blocks and drops view
+updates, never data). The writer measures the latency of every ``/raw`` chunk from its arrival
+to the file and to the disk (:mod:`datas.recorder.latency`), once the clock has first locked
+(before, every chunk waits for it: counted apart, in :attr:`WriterThread.startup_hold_s`).
+
+When the disk is full (:mod:`datas.recorder.output`), the writer stops: with the reserve it
+closes the file properly, else the file ends at the last whole record; either way
+:attr:`WriterThread.failed` is an :class:`~datas.recorder.output.OutputError` whose message
+names the file and says what was kept, and the recorder stops.
 """
 
 from __future__ import annotations
 
+import errno
 import logging
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
 from datas.clock import ClockNotLockedError, HostStamper, HostWallClock
 from datas.errors import DatasError
 from datas.gpstime import utc_to_gpst_ns
-from datas.recorder.items import STOP, Item
+from datas.recorder.items import HOST, STOP, Item
+from datas.recorder.latency import LatencyHistogram
+from datas.recorder.output import OutputError, OutputFile
 from datas.recorder.timesource import TimeSource
 
-__all__ = ["FlightSink", "StampStats", "WriterThread"]
+__all__ = ["FlightSink", "StampStats", "ViewSink", "WriterThread"]
 
 _NS = 1_000_000_000
 
@@ -53,6 +67,15 @@ class FlightSink(Protocol):
     def flush(self, fsync: bool = True) -> None: ...
 
     def close(self) -> None: ...
+
+
+class ViewSink(Protocol):
+    """What the writer needs of a live view (:class:`~datas.view.live.LiveViewSink`):
+    ``submit`` must never block (it may drop, and count, what it cannot show)."""
+
+    def submit(self, topic: str, gpst_ns: int, payload: Mapping[str, Any]) -> bool: ...
+
+    def close(self, timeout_s: float = 2.0) -> bool: ...
 
 
 @dataclass(frozen=True)
@@ -116,6 +139,10 @@ class WriterThread:
         ``finish(stats: StampStats)``, called before the file is closed (to record
         ``datas.time``).
     log : logging.Logger
+    view : ViewSink, optional
+        Given each message once it is written.
+    output : OutputFile, optional
+        The stream under `sink`, watched for the disk filling up.
     """
 
     def __init__(
@@ -134,8 +161,18 @@ class WriterThread:
         events: Callable[[], list[Item]] | None = None,
         finish: Callable[[StampStats], None] | None = None,
         log: logging.Logger,
+        view: ViewSink | None = None,
+        output: OutputFile | None = None,
     ) -> None:
         self._sink = sink
+        self._view = view
+        self._output = output
+        self.view_errors = 0
+        self.write_latency = LatencyHistogram()
+        self.disk_latency = LatencyHistogram()
+        self._unsynced: list[int] = []  # real arrival ns of /raw chunks written, not fsynced
+        self._locked_real: int | None = None  # real ns the clock first stamped a chunk
+        self.startup_hold_s = 0.0  # longest wait of a chunk for the clock's first lock
         self._q = q
         self._stampers = stampers
         self._wall = wall
@@ -199,7 +236,10 @@ class WriterThread:
 
     def _run(self) -> None:
         try:
-            self._loop()
+            try:
+                self._loop()
+            except OSError as e:  # the file system refused a write (undone: see OutputFile)
+                self._output_failed(e)
         except BaseException as e:  # noqa: BLE001 - reported through .failed
             self.failed = e
             self._log.exception("writer failed: the flight file cannot be written")
@@ -250,6 +290,9 @@ class WriterThread:
             if now >= next_flush:
                 self._flush()
                 next_flush = real() + self._flush_s
+            if self._output is not None and self._output.full is not None:
+                self._disk_full()
+                return
             if stopping and q.empty():
                 break
         if self._events is not None:
@@ -261,11 +304,93 @@ class WriterThread:
         if self._finish is not None:
             self._finish(self.stamp_stats)
         self._sink.close()
+        self._close_output()
+        self._synced()
+        if self._output is not None and self._output.full is not None:
+            self._disk_full(closed=True)
+            return
         self._log.info("flight file closed: %d messages", self.written)
+
+    # ---------------------------------------------------------------- the disk
+
+    def _where(self) -> str:
+        if self._output is not None:
+            return str(self._output.path)
+        return str(getattr(self._sink, "path", None) or "the flight file")
+
+    def _close_output(self) -> None:
+        if self._output is not None:
+            self._output.close()
+
+    def _size_mb(self) -> float:
+        return (self._output.tell() if self._output is not None else 0) / 1e6
+
+    def _disk_full(self, *, closed: bool = False) -> None:
+        """The disk filled up and the reserve took the write: write what was already received
+        (queued, or held for the clock: with its best stamp), close the file, stop."""
+        assert self._output is not None and self._output.full is not None
+        why = self._output.full.strerror or "no space left"
+        done = closed
+        if not done:
+            try:
+                for _ in range(self._q.qsize()):  # received before: kept (readers go on)
+                    try:
+                        item = self._q.get_nowait()
+                    except queue.Empty:
+                        break
+                    if item is not STOP:
+                        self._write_item(item)
+                self._release(force=True)
+                if self._finish is not None:
+                    self._finish(self.stamp_stats)
+                self._sink.close()
+                done = True
+            except OSError:
+                done = False
+            self._close_output()
+        kept = (
+            "the file is closed and holds everything received until then (the room kept in "
+            "reserve closed it)"
+            if done
+            else "the file could not be finished: it ends at the last whole record "
+            f"(datas recover {self._where()} makes a complete copy)"
+        )
+        msg = (
+            f"{self._where()}: the disk is full ({why}): recording stopped after "
+            f"{self._size_mb():.1f} MB and {self.written} messages; {kept}"
+        )
+        self._log.error("%s", msg)
+        self.failed = OutputError(msg)
+
+    def _output_failed(self, e: OSError) -> None:
+        """A write failed for good: the file ends at the last whole record; stop."""
+        try:
+            self._sink.close()  # the stream refuses: only marks the writer closed
+        except Exception:  # noqa: BLE001 - nothing more can be written
+            pass
+        self._close_output()
+        why = e.strerror or str(e)
+        full = e.errno in (errno.ENOSPC, errno.EDQUOT)
+        first = "the disk is full" if full else "cannot write the flight file"
+        msg = (
+            f"{self._where()}: {first} ({why}): recording stopped after {self._size_mb():.1f} MB "
+            f"and {self.written} messages; the file ends at the last whole record written "
+            f"(read_flight reads it; datas recover {self._where()} makes a complete copy)"
+        )
+        self._log.error("%s", msg)
+        self.failed = OutputError(msg)
+
+    def _synced(self) -> None:
+        if self._unsynced:
+            t = time.monotonic_ns()
+            for a in self._unsynced:
+                self.disk_latency.add((t - a) / 1e9)
+            self._unsynced.clear()
 
     def _flush(self) -> None:
         t0 = time.monotonic()
         self._sink.flush(fsync=True)
+        self._synced()
         took = time.monotonic() - t0
         self.flushes += 1
         self.max_flush_s = max(self.max_flush_s, took)
@@ -286,6 +411,8 @@ class WriterThread:
             return
         stamper = self._stampers[item.stamper]
         for s in stamper.stamp(item.time_ns, item):
+            if self._locked_real is None:
+                self._locked_real = time.monotonic_ns()
             self._count(s.uncertainty_ns, forced=False)
             self._emit(s.payload, s.gpst_ns)
 
@@ -315,6 +442,8 @@ class WriterThread:
                     (now - since) / _NS,
                     max(s.uncertainty_ns for s in released) / 1e6,
                 )
+            if released and self._locked_real is None and not (force or overdue):
+                self._locked_real = time.monotonic_ns()
             for s in released:
                 self._count(s.uncertainty_ns, forced=force or overdue)
                 self._emit(s.payload, s.gpst_ns)
@@ -345,3 +474,20 @@ class WriterThread:
                 self._log.error("cannot write a message on %s: %s", item.topic, e)
             return
         self.written += 1
+        if item.stamper == HOST and item.topic.startswith("/raw/"):
+            arrival = self._ts.to_real(item.time_ns)
+            now = time.monotonic_ns()
+            if self._locked_real is not None and arrival >= self._locked_real:
+                self.write_latency.add((now - arrival) / 1e9)
+                self._unsynced.append(arrival)
+            else:
+                self.startup_hold_s = max(self.startup_hold_s, (now - arrival) / 1e9)
+        v = self._view
+        if v is not None:
+            try:
+                v.submit(item.topic, gpst_ns, item.payload)
+            except Exception as e:  # noqa: BLE001 - the view must never stop the recording
+                self.view_errors += 1
+                if self.view_errors == 1:
+                    self._log.error("live view: %s: %s (view updates dropped)",
+                                    type(e).__name__, e)  # fmt: skip

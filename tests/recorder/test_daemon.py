@@ -128,7 +128,10 @@ def test_a_failing_disk_stops_the_recording_with_a_reason(tmp_path):
     t0 = time.monotonic()
     result = rec.stop()
     assert time.monotonic() - t0 < 3
-    assert any("writer failed" in e for e in result.errors)
+    # one line naming the file and what was kept
+    (err,) = result.errors
+    assert err.startswith(f"{rec.path}: the disk is full (No space left on device)"), err
+    assert "recording stopped" in err and "datas recover" in err
     assert result.devices[0].dropped > 0  # what could not be written is counted
 
 

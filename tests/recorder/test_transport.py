@@ -54,6 +54,37 @@ class TestTransport:
                     t.read()
             t.close()
 
+    def test_socket_keeps_what_arrives_while_it_opens(self, monkeypatch):
+        """pyserial empties the input once connected; a SeriaLan streaming from the first
+        moment would lose its first bytes (here the opening is slowed to make it certain)."""
+        import threading
+
+        from serial.urlhandler import protocol_socket
+
+        slow = protocol_socket.Serial._reconfigure_port
+
+        def reconfigure(self, *a, **kw):
+            time.sleep(0.2)  # the server's bytes arrive meanwhile
+            return slow(self, *a, **kw)
+
+        monkeypatch.setattr(protocol_socket.Serial, "_reconfigure_port", reconfigure)
+        with socket.create_server(("127.0.0.1", 0)) as srv:
+
+            def serve():
+                c, _ = srv.accept()
+                with c:
+                    c.sendall(b"+0036.85 lbf\r\n")
+                    time.sleep(0.5)
+
+            th = threading.Thread(target=serve)
+            th.start()
+            t = open_transport(f"socket://127.0.0.1:{srv.getsockname()[1]}", timeout=1.0)
+            try:
+                assert t.read(4096) == b"+0036.85 lbf\r\n"
+            finally:
+                t.close()
+                th.join()
+
     def test_pty_slave_as_a_serial_port(self, tmp_path):
         m, s = os.openpty()
         name = os.ttyname(s)

@@ -24,6 +24,7 @@ them; otherwise from a fixed point south-west of the winch.
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -209,12 +210,26 @@ def flight_blueprint(
     )
     return rrb.Blueprint(
         layout,
-        rrb.TimePanel(
-            timeline=paths.TIMELINE,
-            expanded=True,
-            play_state="following" if live else None,
-        ),
+        _time_panel(live),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         auto_views=False,
     )
+
+
+def _time_panel(live: bool) -> rrb.TimePanel:
+    """The time panel, open on GPST, following new data when live.
+
+    rerun-sdk changed this panel's arguments between releases: up to 0.2x it took ``expanded``
+    and ``play_state``; from 0.46 it takes ``state`` and no play state (the viewer follows a
+    live stream by itself).
+    """
+    params = inspect.signature(rrb.TimePanel.__init__).parameters
+    kw: dict[str, object] = {"timeline": paths.TIMELINE}
+    if "expanded" in params:
+        kw["expanded"] = True
+    elif "state" in params:
+        kw["state"] = "expanded"
+    if "play_state" in params and live:
+        kw["play_state"] = "following"
+    return rrb.TimePanel(**kw)

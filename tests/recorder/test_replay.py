@@ -202,13 +202,21 @@ def test_faults_lose_only_what_is_inside_the_outages(tmp_path, gnss_demo):
     (cell,) = res.tension
     assert cell.ok and cell.missing == cell.affected > 0 and cell.reconnects == 2, cell
     assert cell.value_error_n < 0.023
-    tower_out_s = kinds[("tower", "unplug")].resume_s  # unplug to the first block after it
+    unplug = kinds[("tower", "unplug")]
+    # the samples the DAQ never handed over: from the last block taken before the unplug (at
+    # 20x on a busy machine the reader may be a few blocks behind, and those die with the
+    # scan, as in a real device's FIFO) to the first block of the scan after it
+    rate = gnss_demo.daq("tower").rate_hz
+    tower_lost_s = sum(b - a for a, b in unplug.lost) / rate
+    print(f"tower unplug: {tower_lost_s:.2f} s of samples lost, resumed {unplug.resume_s:.2f} s "
+          "after the unplug")  # fmt: skip
+    assert unplug.lost and unplug.resume_s <= tower_lost_s + 1.0
     for w in res.wind:
         assert w.ok, w  # nothing lost outside the unplug
-        # 5 Hz speeds, 0.5 Hz directions, lost only while the DAQ was out (and the interval
-        # that straddles each end); how long it was out depends on the load at 20x
-        assert 0 < w.speeds_lost <= 5 * tower_out_s + 2, (w, tower_out_s)
-        assert w.directions_lost <= 0.5 * tower_out_s + 2, (w, tower_out_s)
+        # 5 Hz speeds, 0.5 Hz directions: lost only where the samples were (and the interval
+        # that straddles each end), none the recorder received
+        assert 0 < w.speeds_lost <= 5 * tower_lost_s + 2, (w, tower_lost_s)
+        assert w.directions_lost <= 0.5 * tower_lost_s + 2, (w, tower_lost_s)
         assert w.speed_error_mps < 0.1 and w.direction_error_deg < 2.0
     f = read_flight(tmp_path / "faults.mcap")
     last = f.topics["/diagnostics/rover"].iloc[-1]

@@ -11,13 +11,10 @@ flight file, and reads back the same summary statistics as from the recording.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from contextlib import ExitStack
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -28,7 +25,7 @@ from datas.flight import Flight, read_flight
 from datas.postproc.analysis import FlightAnalysis
 from datas.sim.config import AerostatParams, Effects, SimConfig, WindParams
 from datas.sim.effect_names import effects_from_page_params
-from datas.sim.output import FlightSpec, simulate_flight, write_flight
+from datas.sim.output import FlightSpec, flight_in_memory, simulate_flight
 
 __all__ = [
     "Nuisance",
@@ -158,23 +155,19 @@ def member_flight(
     seed: int,
     nuisance: Nuisance | None,
 ) -> Flight:
-    """One ensemble member as a recording: simulated, written to a flight file, read back.
+    """One ensemble member as a recording: simulated, and as its flight file would read.
 
-    Going through the file keeps the member's path through the analysis that of a
-    recorded flight. ``wind_shear``'s exponent is relative to the member's configured one.
+    The member is built in memory exactly as :func:`~datas.flight.read_flight` would read
+    it from its file (:func:`~datas.sim.output.flight_in_memory`), so that its path through
+    the analysis is that of a recorded flight, at half the cost of writing and reading the
+    file. ``wind_shear``'s exponent is relative to the member's configured one.
     """
     member = _member_config(cfg, nuisance, seed)
     eff = effects_from_settings(settings)
     if eff.wind_shear_m is not None:
         eff = replace(eff, wind_shear_m=max(eff.wind_shear_m + member.wind.m - cfg.wind.m, 0.0))
     flight = simulate_flight(replace(member, effects=eff), spec, seed)
-    fd, name = tempfile.mkstemp(suffix=".mcap", prefix="datas-member-")
-    os.close(fd)
-    try:
-        write_flight(name, flight, truth=False)
-        return read_flight(name)
-    finally:
-        Path(name).unlink(missing_ok=True)
+    return flight_in_memory(flight, truth=False, name=f"<ensemble member, seed {seed}>")
 
 
 def simulate_summaries(
@@ -233,17 +226,33 @@ class SimSummarySource:
     def summaries(
         self, settings: dict[str, dict[str, float]], seeds: Sequence[int]
     ) -> list[pd.Series]:
-        args = [(self.cfg, self.spec, settings, s, self.nuisance, self.summary_cfg) for s in seeds]
-        out: list[pd.Series] = []
+        """One Series of summaries per seed, at ``settings``."""
+        return self.summaries_many([(settings, seeds)])[0]
+
+    def summaries_many(
+        self, requests: Sequence[tuple[dict[str, dict[str, float]], Sequence[int]]]
+    ) -> list[list[pd.Series]]:
+        """:meth:`summaries` of several settings, all members submitted at once (so that
+        the workers stay busy across settings that have fewer members than workers)."""
+        args = [
+            (self.cfg, self.spec, settings, s, self.nuisance, self.summary_cfg)
+            for settings, seeds in requests
+            for s in seeds
+        ]
+        flat: list[pd.Series] = []
         if self.executor is None:
             for a in args:
-                out.append(simulate_summaries(*a))
+                flat.append(simulate_summaries(*a))
                 self._tick()
-            return out
-        futures = [self.executor.submit(simulate_summaries, *a) for a in args]
-        for f in futures:
-            out.append(f.result())
-            self._tick()
+        else:
+            futures = [self.executor.submit(simulate_summaries, *a) for a in args]
+            for f in futures:
+                flat.append(f.result())
+                self._tick()
+        out, i = [], 0
+        for _, seeds in requests:
+            out.append(flat[i : i + len(seeds)])
+            i += len(seeds)
         return out
 
     def _tick(self) -> None:

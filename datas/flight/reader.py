@@ -304,6 +304,14 @@ def gpst_seconds(df: pd.DataFrame) -> np.ndarray:
 
 def _frame(rows: list[dict[str, Any]], log: list[int], pub: list[int]) -> pd.DataFrame:
     df = pd.DataFrame.from_records(rows) if rows else pd.DataFrame()
+    return finish_frame(df, log, pub)
+
+
+def finish_frame(
+    df: pd.DataFrame, log: list[int] | np.ndarray, pub: list[int] | np.ndarray
+) -> pd.DataFrame:
+    """A topic's DataFrame as :func:`read_flight` gives it, from its decoded payload fields
+    (one row per message, in file order), log times and publish times."""
     df["publish_time_ns"] = np.asarray(pub, dtype=np.int64)
     idx = pd.DatetimeIndex(np.asarray(log, dtype="datetime64[ns]"), name="gpst")
     df.index = idx

@@ -23,7 +23,7 @@ from datas.flight.metadata import AerostatInfo, FlightInfo, Site, TimeInfo
 from datas.flight.schemas import SCHEMA_NAMES, expected_schema, schema_bytes, validator
 from datas.gpstime import GPS_EPOCH_POSIX_NS, gpst_ns_to_week_tow
 
-__all__ = ["FlightWriter", "PROFILE"]
+__all__ = ["FlightWriter", "PROFILE", "encode_message"]
 
 #: The MCAP profile string of datas flight files.
 PROFILE = "datas"
@@ -217,20 +217,7 @@ class FlightWriter:
             raise FlightFormatError("flight file is closed")
 
     def _encode(self, topic: str, schema: str, payload: Mapping[str, Any], gpst_ns: int) -> bytes:
-        if "gps_week" not in payload or "tow_s" not in payload:
-            week, tow = gpst_ns_to_week_tow(int(gpst_ns))
-            payload = {"gps_week": week, "tow_s": tow, **payload}
-        if self._validate and schema in SCHEMA_NAMES:
-            errors = sorted(validator(schema).iter_errors(payload), key=str)
-            if errors:
-                raise FlightFormatError(
-                    f"{topic}: message is not a valid {schema}: {errors[0].message}"
-                )
-        try:
-            return json.dumps(payload, default=_json_default, allow_nan=False).encode()
-        except ValueError:
-            # NaN or infinity: JSON has no such numbers, so they are written as null.
-            return json.dumps(_nan_to_none(payload), default=_json_default).encode()
+        return encode_message(topic, schema, payload, gpst_ns, validate=self._validate)
 
     def _channel(self, topic: str, schema: str) -> int:
         channel = self._channels.get(topic)
@@ -260,6 +247,30 @@ class FlightWriter:
         self._channels[topic] = channel
         self._channel_schema[topic] = schema
         return channel
+
+
+def encode_message(
+    topic: str, schema: str, payload: Mapping[str, Any], gpst_ns: int, *, validate: bool = False
+) -> bytes:
+    """The JSON bytes of one message as a flight file holds them.
+
+    ``gps_week`` and ``tow_s`` are filled from ``gpst_ns`` when the payload lacks them; NaN
+    and infinity, which JSON lacks, are written as null.
+    """
+    if "gps_week" not in payload or "tow_s" not in payload:
+        week, tow = gpst_ns_to_week_tow(int(gpst_ns))
+        payload = {"gps_week": week, "tow_s": tow, **payload}
+    if validate and schema in SCHEMA_NAMES:
+        errors = sorted(validator(schema).iter_errors(payload), key=str)
+        if errors:
+            raise FlightFormatError(
+                f"{topic}: message is not a valid {schema}: {errors[0].message}"
+            )
+    try:
+        return json.dumps(payload, default=_json_default, allow_nan=False).encode()
+    except ValueError:
+        # NaN or infinity: JSON has no such numbers, so they are written as null.
+        return json.dumps(_nan_to_none(payload), default=_json_default).encode()
 
 
 def _nan_to_none(o: Any) -> Any:

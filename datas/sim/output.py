@@ -15,16 +15,25 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from datas.flight import AerostatInfo, FlightInfo, FlightWriter, Site, TimeInfo
+from datas.flight import AerostatInfo, Flight, FlightInfo, FlightWriter, Site, TimeInfo
+from datas.flight.memory import FlightBuilder
 from datas.gpstime import leap_seconds_at_gpst, utc_datetime_to_gpst_ns
 from datas.sim.config import SimConfig
 from datas.sim.instruments import anemometers, loadcell_tension, rover_enu, sim_to_enu
 from datas.sim.run import SegmentResult, simulate_segment
 
-__all__ = ["FlightSpec", "SimulatedFlight", "simulate_flight", "write_flight", "DEFAULT_SITE"]
+__all__ = [
+    "FlightSpec",
+    "SimulatedFlight",
+    "simulate_flight",
+    "write_flight",
+    "flight_in_memory",
+    "DEFAULT_SITE",
+]
 
 LBF_N = 4.4482216152605  # the SY016 reports pounds-force
 #: A plausible site for simulated flights (a field near Montreal), winch beside the base.
@@ -150,109 +159,128 @@ def write_flight(
     truth: bool = True,
 ) -> Path:
     """Write ``flight`` as a flight file to the contract of flight-format.md."""
+    p = Path(path)
+    with FlightWriter(p, **_records(flight, notes), chunk_size=512 * 1024) as w:
+        _write_messages(w, flight, truth)
+    return p
+
+
+def flight_in_memory(
+    flight: SimulatedFlight, notes: str = "", truth: bool = True, name: str = "<simulated>"
+) -> Flight:
+    """``flight`` as :func:`~datas.flight.read_flight` would read the file
+    :func:`write_flight` writes, without the file (:class:`~datas.flight.memory.FlightBuilder`)."""
+    with FlightBuilder(name, **_records(flight, notes)) as b:
+        _write_messages(b, flight, truth)
+    return b.flight()
+
+
+def _records(flight: SimulatedFlight, notes: str) -> dict[str, Any]:
+    """The metadata records of a simulated flight's file."""
+    spec = flight.spec
+    gpst0 = utc_datetime_to_gpst_ns(spec.start_utc)
+    return {
+        "flight": FlightInfo(spec.name, spec.start_utc.date().isoformat(), "simulated", notes),
+        "site": spec.site,
+        "aerostat": _aerostat_info(flight.config),
+        "time_info": TimeInfo(leap_seconds_at_gpst(gpst0), "simulated: exact GPST"),
+    }
+
+
+def _write_messages(w: FlightWriter | FlightBuilder, flight: SimulatedFlight, truth: bool) -> None:
+    """Every message of ``flight``, to a writer (or a builder)."""
     spec, cfg = flight.spec, flight.config
     site = spec.site
     gpst0 = utc_datetime_to_gpst_ns(spec.start_utc)
     rng = np.random.default_rng(np.random.SeedSequence([flight.seed, 7_777]))
     winch = (site.winch_east_m, site.winch_north_m, site.winch_up_m)
     direction = cfg.wind.direction_deg
-    info = FlightInfo(spec.name, spec.start_utc.date().isoformat(), "simulated", notes)
-    p = Path(path)
-    with FlightWriter(
-        p,
-        flight=info,
-        site=site,
-        aerostat=_aerostat_info(cfg),
-        time_info=TimeInfo(leap_seconds_at_gpst(gpst0), "simulated: exact GPST"),
-        chunk_size=512 * 1024,
-    ) as w:
-        for res, t_start in zip(flight.segments, flight.starts_s, strict=True):
-            keep_from = spec.spinup_s
+    for res, t_start in zip(flight.segments, flight.starts_s, strict=True):
+        keep_from = spec.spinup_s
 
-            def ns(t_rel: np.ndarray, _t0: float = t_start) -> np.ndarray:
-                return gpst0 + np.round((_t0 + t_rel) * 1e9).astype(np.int64)
+        def ns(t_rel: np.ndarray, _t0: float = t_start) -> np.ndarray:
+            return gpst0 + np.round((_t0 + t_rel) * 1e9).astype(np.int64)
 
-            w.write(
-                "/events",
-                "datas.Event",
-                {"kind": "tether_length", "value": res.L, "text": ""},
-                gpst_ns=int(ns(np.array([keep_from]))[0]),
-            )
-            rover = rover_enu(res, rng, winch_enu_m=winch)
-            k = rover.t_s >= keep_from
-            n = int(k.sum())
+        w.write(
+            "/events",
+            "datas.Event",
+            {"kind": "tether_length", "value": res.L, "text": ""},
+            gpst_ns=int(ns(np.array([keep_from]))[0]),
+        )
+        rover = rover_enu(res, rng, winch_enu_m=winch)
+        k = rover.t_s >= keep_from
+        n = int(k.sum())
+        w.write_columns(
+            "/dgps/rover_enu",
+            "datas.Baseline",
+            ns(rover.t_s[k]),
+            {
+                "east_m": rover.east_m[k],
+                "north_m": rover.north_m[k],
+                "up_m": rover.up_m[k],
+                "sigma_east_m": np.full(n, rover.sigma_m),
+                "sigma_north_m": np.full(n, rover.sigma_m),
+                "sigma_up_m": np.full(n, rover.sigma_m),
+            },
+            constants={"quality": rover.quality},
+        )
+        ten = loadcell_tension(res, rng)
+        k = ten.t_s >= keep_from
+        raw = [f"{x / LBF_N:+08.2f} lbf" for x in ten.tension_n[k]]
+        w.write_columns(
+            "/loadcell/tension",
+            "datas.Tension",
+            ns(ten.t_s[k]),
+            {"tension_n": ten.tension_n[k], "raw": np.array(raw, dtype=object)},
+        )
+        for a in anemometers(res):
+            ks = a.t_speed_s > keep_from
+            kd = a.t_direction_s > keep_from
+            h = float(a.height_m)
             w.write_columns(
-                "/dgps/rover_enu",
-                "datas.Baseline",
-                ns(rover.t_s[k]),
-                {
-                    "east_m": rover.east_m[k],
-                    "north_m": rover.north_m[k],
-                    "up_m": rover.up_m[k],
-                    "sigma_east_m": np.full(n, rover.sigma_m),
-                    "sigma_north_m": np.full(n, rover.sigma_m),
-                    "sigma_up_m": np.full(n, rover.sigma_m),
-                },
-                constants={"quality": rover.quality},
+                f"/wind/{h:g}m/speed",
+                "datas.WindSpeed",
+                ns(a.t_speed_s[ks]),
+                {"speed_mps": np.maximum(a.speed_mps[ks], 0.0)},
+                constants={"height_m": h},
             )
-            ten = loadcell_tension(res, rng)
-            k = ten.t_s >= keep_from
-            raw = [f"{x / LBF_N:+08.2f} lbf" for x in ten.tension_n[k]]
             w.write_columns(
-                "/loadcell/tension",
-                "datas.Tension",
-                ns(ten.t_s[k]),
-                {"tension_n": ten.tension_n[k], "raw": np.array(raw, dtype=object)},
+                f"/wind/{h:g}m/direction",
+                "datas.WindDirection",
+                ns(a.t_direction_s[kd]),
+                {"direction_deg": a.direction_deg[kd]},
+                constants={"height_m": h},
             )
-            for a in anemometers(res):
-                ks = a.t_speed_s > keep_from
-                kd = a.t_direction_s > keep_from
-                h = float(a.height_m)
-                w.write_columns(
-                    f"/wind/{h:g}m/speed",
-                    "datas.WindSpeed",
-                    ns(a.t_speed_s[ks]),
-                    {"speed_mps": np.maximum(a.speed_mps[ks], 0.0)},
-                    constants={"height_m": h},
+        if truth:
+            step = max(1, int(round(cfg.output_rate_hz / spec.truth_rate_hz)))
+            sel = np.flatnonzero(res.t_s >= keep_from)[::step]
+            cg = sim_to_enu(res.cg_m[sel], direction)
+            wind = sim_to_enu(res.wind_aerostat_mps[sel], direction)
+            nodes = None
+            if res.node_positions_m is not None:
+                nodes = sim_to_enu(res.node_positions_m[sel], direction)
+            for j, i in enumerate(sel):
+                payload = {
+                    "cg_m": cg[j].tolist(),
+                    "euler_rad": res.euler_rad[i].tolist(),
+                    "wind_mps": wind[j].tolist(),
+                    "tension_n": float(res.tension_top_n[i]),
+                }
+                if nodes is not None:
+                    payload["nodes_m"] = nodes[j].tolist()
+                w.write(
+                    "/sim/truth/aerostat",
+                    "datas.SimTruth",
+                    payload,
+                    gpst_ns=int(ns(np.array([res.t_s[i]]))[0]),
                 )
-                w.write_columns(
-                    f"/wind/{h:g}m/direction",
-                    "datas.WindDirection",
-                    ns(a.t_direction_s[kd]),
-                    {"direction_deg": a.direction_deg[kd]},
-                    constants={"height_m": h},
-                )
-            if truth:
-                step = max(1, int(round(cfg.output_rate_hz / spec.truth_rate_hz)))
-                sel = np.flatnonzero(res.t_s >= keep_from)[::step]
-                cg = sim_to_enu(res.cg_m[sel], direction)
-                wind = sim_to_enu(res.wind_aerostat_mps[sel], direction)
-                nodes = None
-                if res.node_positions_m is not None:
-                    nodes = sim_to_enu(res.node_positions_m[sel], direction)
-                for j, i in enumerate(sel):
-                    payload = {
-                        "cg_m": cg[j].tolist(),
-                        "euler_rad": res.euler_rad[i].tolist(),
-                        "wind_mps": wind[j].tolist(),
-                        "tension_n": float(res.tension_top_n[i]),
-                    }
-                    if nodes is not None:
-                        payload["nodes_m"] = nodes[j].tolist()
-                    w.write(
-                        "/sim/truth/aerostat",
-                        "datas.SimTruth",
-                        payload,
-                        gpst_ns=int(ns(np.array([res.t_s[i]]))[0]),
-                    )
-            end = t_start + res.duration_s
-            w.write(
-                "/events",
-                "datas.Event",
-                {"kind": "winch", "value": None, "text": "out"},
-                gpst_ns=int(gpst0 + round(end * 1e9)),
-            )
-    return p
+        end = t_start + res.duration_s
+        w.write(
+            "/events",
+            "datas.Event",
+            {"kind": "winch", "value": None, "text": "out"},
+            gpst_ns=int(gpst0 + round(end * 1e9)),
+        )
 
 
 def flight_duration_s(spec: FlightSpec) -> float:

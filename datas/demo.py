@@ -220,10 +220,11 @@ def _step_diagnose(ctx: DemoContext) -> None:
     from datas.diagnose.run import DiagnoseOptions, diagnose_flight
 
     def progress(msg: str, frac: float) -> None:
-        ctx.console.print(f"  diagnose {100 * frac:3.0f}%: {msg}", highlight=False)
+        if not msg.endswith("simulated flights)"):  # a line per phase, not one per member
+            ctx.console.print(f"  diagnose {100 * frac:3.0f}%: {msg}", highlight=False)
 
     res, info = diagnose_flight(
-        ctx.flight_path, DiagnoseOptions(seeds=8, signature_seeds=4), progress
+        ctx.flight_path, DiagnoseOptions(seeds=8, signature_seeds=4, quick=ctx.quick), progress
     )
     files = write_diagnosis_report(res, ctx.out_dir / "diagnosis", info)
     doc = result_json(res, info)

@@ -58,12 +58,23 @@ class SummarySource(Protocol):
 
     ``summaries(settings, seeds)`` returns one Series (statistic key -> value) per seed;
     the same seed must give the same random inputs whatever the settings (common random
-    numbers). ``segment_of(key)`` gives the segment (tether length) a key belongs to.
+    numbers). ``segment_of(key)`` gives the segment (tether length) a key belongs to. A
+    source may also have ``summaries_many(requests)``, the ensembles of several
+    ``(settings, seeds)`` at once (run side by side); without it they are asked in turn.
     """
 
     def summaries(self, settings: Settings, seeds: Sequence[int]) -> list[pd.Series]: ...
 
     def segment_of(self, key: str) -> float: ...
+
+
+def _summaries_many(
+    source: SummarySource, requests: Sequence[tuple[Settings, Sequence[int]]]
+) -> list[list[pd.Series]]:
+    many = getattr(source, "summaries_many", None)
+    if many is not None:
+        return many(requests)
+    return [source.summaries(settings, seeds) for settings, seeds in requests]
 
 
 def huber(z: np.ndarray, c: float, clip: float = 6.0) -> np.ndarray:
@@ -325,10 +336,13 @@ def run_diagnosis(
         return (baselines or {}).get(spec.id, spec.baseline)
 
     signatures: dict[str, np.ndarray] = {}
-    for i, spec in enumerate(specs):
-        say(f"signature of {spec.id}", 0.05 + 0.45 * i / len(specs))
-        settings = {spec.id: spec.params(spec.step, spec_base(spec))}
-        pert = Ensemble.from_series(settings, ensemble(settings, sig_seeds), keys)
+    say(f"signatures of {len(specs)} effects", 0.05)
+    requests = [({sp.id: sp.params(sp.step, spec_base(sp))}, sig_seeds) for sp in specs]
+    sims += sum(len(w) for _, w in requests)
+    for spec, (settings, _), series in zip(
+        specs, requests, _summaries_many(source, requests), strict=True
+    ):
+        pert = Ensemble.from_series(settings, series, keys)
         diff = np.nanmean(pert.values - base_sig.values, axis=0)
         signatures[spec.id] = diff / st.sigma  # z per step
     # the directional test: an effect moves many statistics a little, coherently, which the

@@ -92,6 +92,26 @@ class DiagnoseOptions:
         return EngineConfig(seeds=self.seeds, signature_seeds=min(self.signature_seeds, self.seeds))
 
 
+def _member_progress(
+    progress: Progress | None,
+) -> tuple[Progress | None, Callable[[], None] | None]:
+    """The engine's phase messages, and a tick per simulated member that says how many
+    are done (a phase may run dozens of members)."""
+    if progress is None:
+        return None, None
+    state = {"msg": "", "frac": 0.0, "members": 0}
+
+    def say(msg: str, frac: float) -> None:
+        state["msg"], state["frac"] = msg, frac
+        progress(msg, frac)
+
+    def tick() -> None:
+        state["members"] += 1
+        progress(f"{state['msg']} ({state['members']} simulated flights)", state["frac"])
+
+    return say, tick
+
+
 def _recorded_summaries(path: Path) -> pd.Series:
     s = flight_summaries(read_flight(path), SummaryConfig())
     return pd.Series(s["value"].to_numpy(), index=s["key"].to_numpy())
@@ -109,9 +129,12 @@ def diagnose_flight(
     a = analyze(p)
     cfg, spec, nuisance = configure_from_recording(a)
     recorded = _recorded_summaries(p)
-    with SimSummarySource(cfg, spec, nuisance, workers=opt.workers, cluster=opt.cluster) as source:
+    say, tick = _member_progress(progress)
+    with SimSummarySource(
+        cfg, spec, nuisance, workers=opt.workers, cluster=opt.cluster, on_member=tick
+    ) as source:
         res = run_diagnosis(
-            recorded, source, opt.engine(), progress, baselines={"wind_shear": cfg.wind.m}
+            recorded, source, opt.engine(), say, baselines={"wind_shear": cfg.wind.m}
         )
     context = {
         "flight": str(p),
@@ -139,8 +162,8 @@ class _PaperSource(SimSummarySource):
         super().__init__(*args, **kw)
         self.keys = keys
 
-    def summaries(self, settings, seeds):  # type: ignore[override]
-        return [s.reindex(self.keys) for s in super().summaries(settings, seeds)]
+    def summaries_many(self, requests):  # type: ignore[override]
+        return [[s.reindex(self.keys) for s in ens] for ens in super().summaries_many(requests)]
 
 
 def diagnose_paper(
@@ -160,14 +183,15 @@ def diagnose_paper(
     # the paper's flight was about 30 minutes: its conditions carry that sampling error
     nuisance = Nuisance.for_duration(1800.0)
     keys = list(case.recorded.index)
+    say, tick = _member_progress(progress)
     with _PaperSource(
-        keys, cfg, spec, nuisance, workers=opt.workers, cluster=opt.cluster
+        keys, cfg, spec, nuisance, workers=opt.workers, cluster=opt.cluster, on_member=tick
     ) as source:
         res = run_diagnosis(
             case.recorded,
             source,
             replace(opt.engine(), min_flagged=2),
-            progress,
+            say,
             baselines={"wind_shear": cfg.wind.m},
         )
     context = {

@@ -61,7 +61,14 @@ def test_bad_usage_exits_2():
     assert run("check").returncode == 2
 
 
-def test_every_subcommand_has_help():
+def test_every_subcommand_has_help(capsys):
+    """`datas CMD --help` of each subcommand (in this process: each subprocess would pay for
+    the imports again; `python -m datas --help` runs the real entry point once)."""
+    from datas.cli import main
+
+    r = run("--help")
+    assert r.returncode == 0 and r.stdout.startswith("usage: datas")
+
     for cmd in (
         "demo",
         "check",
@@ -78,8 +85,11 @@ def test_every_subcommand_has_help():
         "event",
         "recover",
     ):
-        r = run(cmd, "--help")
-        assert r.returncode == 0 and "usage: datas" in r.stdout
+        with pytest.raises(SystemExit) as e:
+            main([cmd, "--help"])
+        assert e.value.code == 0, cmd
+        out = capsys.readouterr().out
+        assert out.startswith(f"usage: datas {cmd}"), (cmd, out[:200])
 
 
 def test_truncated_file_fails_check_and_recover_fixes_it(tmp_path):

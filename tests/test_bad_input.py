@@ -743,7 +743,7 @@ _LIFT = dict(diameter_m=3.5, volume_m3=22.45, net_lift_n=136.5)
 #: FIELD.toml for `datas acquire`: name -> (text, pattern, the key the line must name).
 CONFIGS = {
     "missing": (None, "no such configuration file", "{path}"),
-    "empty-file": ("", "the [flight] table is required", "flight"),
+    "empty-file": ("", r"3 configuration errors: flight: the \[flight\] table is required", "{path}"),
     "not-toml": ("this is = not [toml\n", "not valid TOML", "{path}"),
     "python-code": ('__import__("os").system("touch PWNED")\n', "not valid TOML", "{path}"),
     "typo-key": (
@@ -804,25 +804,8 @@ CONFIGS = {
     ),
 }
 
-#: The recorder's configuration parser (datas/recorder/config.py) is another helper's file:
-#: rows it fails are marked here and reported.
-CONFIG_XFAIL = {
-    "empty-file": "RecorderConfigError lists every problem on its own line: 3 lines for an "
-    "empty file, none naming the file first",
-    "unknown-reference-device": "an unknown type on the clock's reference device also "
-    "reports clock.reference_path: 2 lines for one typo",
-}
 
-
-@pytest.mark.parametrize(
-    "case",
-    [
-        pytest.param(c, marks=pytest.mark.xfail(reason=CONFIG_XFAIL[c], strict=True))
-        if c in CONFIG_XFAIL
-        else c
-        for c in CONFIGS
-    ],
-)
+@pytest.mark.parametrize("case", list(CONFIGS))
 def test_bad_acquire_config(tmp_path, case):
     text, pattern, key = CONFIGS[case]
     path = tmp_path / "FIELD.toml"

@@ -94,12 +94,14 @@ _PLACEHOLDERS = ("name", "date", "time")
 class RecorderConfigError(ConfigError):
     """One or more configuration errors; ``errors`` holds one line per problem."""
 
-    def __init__(self, errors: list[str]) -> None:
+    def __init__(self, errors: list[str], where: str | None = None) -> None:
         self.errors = tuple(errors)
         if len(errors) == 1:
             msg = errors[0]
-        else:
-            msg = f"{len(errors)} configuration errors:\n  " + "\n  ".join(errors)
+        else:  # one line, naming the file once: "FIELD.toml: 2 configuration errors: a; b"
+            head = f"{where}: " if where else ""
+            items = [e.removeprefix(head) for e in errors]
+            msg = f"{head}{len(errors)} configuration errors: " + "; ".join(items)
         super().__init__(msg)
 
 
@@ -1221,11 +1223,14 @@ def parse_config(
     elif "devices" not in data:
         c.error("devices", "no device: add at least one [devices.NAME] table")
     devices: list[DeviceConfig] = []
+    broken_devices = 0  # a device in error says nothing about the clock's paths
     for name, t in devs_t.items():
         if not isinstance(t, Mapping):
             c.error(f"devices.{name}", f"must be a table, got {_show(t)}")
             continue
+        before = len(c.errors)
         d = _device(c, name, t)
+        broken_devices += len(c.errors) > before
         if d is not None and d.enabled:
             devices.append(d)
     topics: dict[str, str] = {}
@@ -1259,14 +1264,14 @@ def parse_config(
     devices = [d if d.clock_path else replace(d, clock_path=ref) for d in devices]
     disciplining = [d for d in devices if d.discipline]
     known = {ref} | {d.clock_path for d in disciplining} | {k for k, _ in clock.path_latency_ms}
-    for d in devices:
+    for d in devices if not broken_devices else ():
         if not d.discipline and d.clock_path not in known:
             c.error(
                 f"devices.{d.name}.clock_path",
                 f"{d.clock_path!r} is neither the reference path ({ref!r}), nor a GNSS device's "
                 "path, nor in clock.path_latency_ms: its latency would never be known",
             )
-    if disciplining and not any(d.clock_path == ref for d in disciplining):
+    if not broken_devices and disciplining and not any(d.clock_path == ref for d in disciplining):
         paths = ", ".join(sorted({d.clock_path for d in disciplining}))
         c.error(
             "clock.reference_path",
@@ -1274,7 +1279,7 @@ def parse_config(
             f"(they are: {paths})",
         )
     if c.errors:
-        raise RecorderConfigError(c.errors)
+        raise RecorderConfigError(c.errors, c.where)
     return RecorderConfig(flight, output, site, aerostat, clock, recorder, tuple(devices))
 
 

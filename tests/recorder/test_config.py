@@ -310,7 +310,7 @@ class TestErrors:
         with pytest.raises(ConfigError, match="not valid TOML"):
             load_config(bad)
 
-    def test_the_command_line_prints_one_line_per_error(self, tmp_path, capsys):
+    def test_the_command_line_prints_every_error_on_one_line(self, tmp_path, capsys):
         bad = tmp_path / "FIELD.toml"
         bad.write_text(
             '[flight]\nname = "x"\n[site]\nbase_lat_deg = 1.0\nbase_lon_deg = 2.0\n'
@@ -319,6 +319,7 @@ class TestErrors:
         )
         assert main(["acquire", "--config", str(bad)]) == 1
         err = capsys.readouterr().err.splitlines()
-        assert err[0] == "datas: error: 2 configuration errors:"
-        assert err[1].strip().startswith(f"{bad}: devices.base.watchdg_s: unknown key")
-        assert err[2].strip().startswith(f"{bad}: devices.base.baud: must be an integer")
+        assert len(err) == 1, err  # every problem, on one line naming the file once
+        head = f"datas: error: {bad}: 2 configuration errors: "
+        assert err[0].startswith(head + "devices.base.watchdg_s: unknown key"), err
+        assert "; devices.base.baud: must be an integer" in err[0] and err[0].count(str(bad)) == 1

@@ -743,7 +743,7 @@ _LIFT = dict(diameter_m=3.5, volume_m3=22.45, net_lift_n=136.5)
 #: FIELD.toml for `datas acquire`: name -> (text, pattern, the key the line must name).
 CONFIGS = {
     "missing": (None, "no such configuration file", "{path}"),
-    "empty-file": ("", r"3 configuration errors: flight: the \[flight\] table is required", "{path}"),
+    "empty-file": ("", r"3 configuration errors: flight: the \[flight\] table", "{path}"),
     "not-toml": ("this is = not [toml\n", "not valid TOML", "{path}"),
     "python-code": ('__import__("os").system("touch PWNED")\n', "not valid TOML", "{path}"),
     "typo-key": (

@@ -12,7 +12,13 @@ from datas.errors import FlightFormatError
 from datas.flight import FlightInfo, FlightWriter, read_flight
 from datas.flight.memory import FlightBuilder
 from datas.sim.config import SimConfig
-from datas.sim.output import DEFAULT_SITE, FlightSpec, flight_in_memory, simulate_flight, write_flight
+from datas.sim.output import (
+    DEFAULT_SITE,
+    FlightSpec,
+    flight_in_memory,
+    simulate_flight,
+    write_flight,
+)
 
 T0 = 1_100_000_000 * 10**9  # GPST ns (2014)
 
@@ -55,7 +61,10 @@ def test_nulls_infinities_types_and_mixed_blocks(tmp_path):
             "/loadcell/tension",
             "datas.Tension",
             t,
-            {"tension_n": [1.0, math.nan, math.inf, -math.inf, 2.5], "raw": ["a", "b", "", "", "e"]},
+            {
+                "tension_n": [1.0, math.nan, math.inf, -math.inf, 2.5],
+                "raw": ["a", "b", "", "", "e"],
+            },
         )
         w.write_columns(
             "/loadcell/tension",

@@ -175,8 +175,9 @@ def test_a_host_clock_step_leaves_the_stamps_right(faulted, gnss_demo):
     for lo, hi in ((0, 42), (42.5, 110), (110.5, 1e9)):  # before, between and after the steps
         e_ms = err[(t > lo) & (t < hi)] * 1e3
         medians.append(np.median(e_ms))
+        p95 = np.percentile(np.abs(e_ms), 95)
         print(f"clock step: load cell stamps {lo:g}-{min(hi, 141):g} s: {medians[-1]:+.1f} ms "
-              f"median, {np.percentile(np.abs(e_ms), 95):.0f} ms at 95 % from the truth")  # fmt: skip
+              f"median, {p95:.0f} ms at 95 % from the truth")  # fmt: skip
     # a stamp that followed the wall clock would move by 2000 ms at each step; at 20x a ms of
     # scheduling delay on a busy machine is 20 ms of fixture time, so the stamps' own scatter
     # (tens to a few hundred ms) is the load's, and only the shift between windows is the step's

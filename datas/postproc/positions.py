@@ -68,6 +68,18 @@ def geodetic_to_enu(
     return np.asarray(e, float), np.asarray(n, float), np.asarray(u, float)
 
 
+def _fields(flight: Flight, topic: str, names: tuple[str, ...]) -> list[np.ndarray]:
+    """The columns ``names`` of ``topic`` as floats, or a one-line error naming the first
+    one missing."""
+    df = flight[topic]
+    for name in names:
+        if name not in df.columns:
+            raise FlightFormatError(
+                f"{flight.path}: {topic} has no field {name} (expected {', '.join(names)})"
+            )
+    return [df[name].to_numpy(float) for name in names]
+
+
 def aerostat_track(flight: Flight) -> AerostatTrack:
     """The CG track relative to the winch, from the best position topic of ``flight``.
 
@@ -80,7 +92,7 @@ def aerostat_track(flight: Flight) -> AerostatTrack:
     site = flight.site
     if "/dgps/rover_enu" in flight:
         df = flight["/dgps/rover_enu"]
-        e, n, u = (df[c].to_numpy(float) for c in ("east_m", "north_m", "up_m"))
+        e, n, u = _fields(flight, "/dgps/rover_enu", ("east_m", "north_m", "up_m"))
         source = "/dgps/rover_enu"
     else:
         df = flight.require("/dgps/rover_enu", "/gnss/rover/position", purpose="positions")
@@ -90,10 +102,7 @@ def aerostat_track(flight: Flight) -> AerostatTrack:
                 "for /gnss/rover/position)"
             )
         e, n, u = geodetic_to_enu(
-            df["lat_deg"].to_numpy(float),
-            df["lon_deg"].to_numpy(float),
-            df["height_m"].to_numpy(float),
-            site,
+            *_fields(flight, "/gnss/rover/position", ("lat_deg", "lon_deg", "height_m")), site
         )
         source = "/gnss/rover/position"
     t = gpst_seconds(df)

@@ -243,3 +243,15 @@ def test_cli_writes_the_report_folder(static_flight, tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "multi" / "report.html").exists()
+
+
+def test_a_position_topic_missing_a_field_is_one_line_naming_it(static_flight):
+    """The library call, not only the commands (they screen first): no KeyError."""
+    from datas.errors import FlightFormatError
+    from datas.flight import read_flight
+    from datas.postproc.positions import aerostat_track
+
+    flight = read_flight(static_flight[0])
+    flight.topics["/dgps/rover_enu"] = flight.topics["/dgps/rover_enu"].drop(columns="up_m")
+    with pytest.raises(FlightFormatError, match=r"/dgps/rover_enu has no field up_m \(expected"):
+        aerostat_track(flight)

@@ -19,11 +19,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from datas.errors import FlightFormatError
 from datas.flight.metadata import AerostatInfo, FlightInfo, Site, TimeInfo
 from datas.flight.reader import Flight, finish_frame
-from datas.flight.schemas import expected_schema
-from datas.flight.writer import _json_default, _nan_to_none, encode_message
+from datas.flight.writer import (
+    _json_default,
+    _nan_to_none,
+    check_columns,
+    check_metadata,
+    check_schema,
+    encode_message,
+)
 from datas.gpstime import GPS_EPOCH_POSIX_NS, NS_PER_S, NS_PER_WEEK
 
 __all__ = ["FlightBuilder"]
@@ -81,9 +86,7 @@ class FlightBuilder:
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """A metadata record (values must be strings); the last of a name wins, as read."""
-        bad = [k for k, v in data.items() if not isinstance(v, str)]
-        if bad:
-            raise FlightFormatError(f"metadata {name}: values of {', '.join(bad)} are not strings")
+        check_metadata(name, data)
         self._metadata[name] = dict(data)
 
     def set_time_info(self, time_info: TimeInfo) -> None:
@@ -116,13 +119,7 @@ class FlightBuilder:
         publish_time_ns: Iterable[int] | np.ndarray | None = None,
     ) -> None:
         """Many messages of one topic from columns, as the writer's ``write_columns``."""
-        t = np.asarray(gpst_ns, dtype=np.int64)
-        cols = {k: np.asarray(v) for k, v in columns.items()}
-        for k, v in cols.items():
-            if len(v) != len(t):
-                raise FlightFormatError(
-                    f"{topic}: column {k} has {len(v)} values for {len(t)} times"
-                )
+        t, cols = check_columns(topic, gpst_ns, columns)
         n = len(t)
         if n == 0:  # no message: the writer registers no channel either
             return
@@ -163,20 +160,10 @@ class FlightBuilder:
         )
 
     def _channel(self, topic: str, schema: str) -> None:
-        known = self._schemas.get(topic)
-        if known is not None:
-            if known != schema:
-                raise FlightFormatError(
-                    f"{topic}: already written with schema {known}, not {schema}"
-                )
-            return
-        rule = expected_schema(topic)
-        if rule is not None and rule.schema is not None and rule.schema != schema:
-            raise FlightFormatError(
-                f"{topic}: the contract gives it schema {rule.schema}, not {schema}"
-            )
-        self._schemas[topic] = schema
-        self._blocks[topic] = []
+        check_schema(topic, schema, self._schemas.get(topic))
+        if topic not in self._schemas:
+            self._schemas[topic] = schema
+            self._blocks[topic] = []
 
 
 def _as_read(values: Any) -> Any:

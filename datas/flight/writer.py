@@ -23,7 +23,14 @@ from datas.flight.metadata import AerostatInfo, FlightInfo, Site, TimeInfo
 from datas.flight.schemas import SCHEMA_NAMES, expected_schema, schema_bytes, validator
 from datas.gpstime import GPS_EPOCH_POSIX_NS, gpst_ns_to_week_tow
 
-__all__ = ["FlightWriter", "PROFILE", "encode_message"]
+__all__ = [
+    "FlightWriter",
+    "PROFILE",
+    "check_columns",
+    "check_metadata",
+    "check_schema",
+    "encode_message",
+]
 
 #: The MCAP profile string of datas flight files.
 PROFILE = "datas"
@@ -140,9 +147,7 @@ class FlightWriter:
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """Write a metadata record (values must be strings)."""
-        bad = [k for k, v in data.items() if not isinstance(v, str)]
-        if bad:
-            raise FlightFormatError(f"metadata {name}: values of {', '.join(bad)} are not strings")
+        check_metadata(name, data)
         with self._lock:
             self._check_open()
             self._mcap.add_metadata(name, dict(data))
@@ -187,13 +192,7 @@ class FlightWriter:
 
         ``constants`` are fields with the same value in every message (``height_m``).
         """
-        t = np.asarray(gpst_ns, dtype=np.int64)
-        cols = {k: np.asarray(v) for k, v in columns.items()}
-        for k, v in cols.items():
-            if len(v) != len(t):
-                raise FlightFormatError(
-                    f"{topic}: column {k} has {len(v)} values for {len(t)} times"
-                )
+        t, cols = check_columns(topic, gpst_ns, columns)
         const = dict(constants or {})
         pub = None if publish_time_ns is None else np.asarray(publish_time_ns, dtype=np.int64)
         names = list(cols)
@@ -222,17 +221,9 @@ class FlightWriter:
     def _channel(self, topic: str, schema: str) -> int:
         channel = self._channels.get(topic)
         if channel is not None:
-            if self._channel_schema[topic] != schema:
-                raise FlightFormatError(
-                    f"{topic}: already written with schema {self._channel_schema[topic]}, "
-                    f"not {schema}"
-                )
+            check_schema(topic, schema, self._channel_schema[topic])
             return channel
-        rule = expected_schema(topic)
-        if rule is not None and rule.schema is not None and rule.schema != schema:
-            raise FlightFormatError(
-                f"{topic}: the contract gives it schema {rule.schema}, not {schema}"
-            )
+        check_schema(topic, schema, None)
         schema_id = self._schemas.get(schema)
         if schema_id is None:
             if schema in SCHEMA_NAMES:
@@ -247,6 +238,36 @@ class FlightWriter:
         self._channels[topic] = channel
         self._channel_schema[topic] = schema
         return channel
+
+
+def check_metadata(name: str, data: Mapping[str, str]) -> None:
+    """A metadata record's values must be strings."""
+    bad = [k for k, v in data.items() if not isinstance(v, str)]
+    if bad:
+        raise FlightFormatError(f"metadata {name}: values of {', '.join(bad)} are not strings")
+
+
+def check_columns(
+    topic: str, gpst_ns: Iterable[int] | np.ndarray, columns: Mapping[str, Any]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The times and columns of ``write_columns`` as arrays, one value per time each."""
+    t = np.asarray(gpst_ns, dtype=np.int64)
+    cols = {k: np.asarray(v) for k, v in columns.items()}
+    for k, v in cols.items():
+        if len(v) != len(t):
+            raise FlightFormatError(f"{topic}: column {k} has {len(v)} values for {len(t)} times")
+    return t, cols
+
+
+def check_schema(topic: str, schema: str, written: str | None) -> None:
+    """``topic`` may carry ``schema``: the schema it was written with so far (``written``),
+    and the one the contract gives it, if any."""
+    if written is not None and written != schema:
+        raise FlightFormatError(f"{topic}: already written with schema {written}, not {schema}")
+    rule = expected_schema(topic)
+    if rule is not None and rule.schema is not None and rule.schema != schema:
+        given = rule.schema
+        raise FlightFormatError(f"{topic}: the contract gives it schema {given}, not {schema}")
 
 
 def encode_message(

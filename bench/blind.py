@@ -9,7 +9,8 @@ improvement, against the issue's targets (90 % named, parameters within 25 %, no
 alarm).
 
 Usage: ``python -m bench.blind [--cases 22] [--minutes 5] [--seed SECRET] [--seeds 8]
-[--out out/blind]``. The secret defaults to the environment's DATAS_BLIND_SEED or a fixed
+[--out out/blind]``, or ``--summary out/blind/truth.json`` for the figures of a finished run
+(the diagnoses' time only). The secret defaults to the environment's DATAS_BLIND_SEED or a fixed
 value; the cases' truths are written to ``truth.json`` only after the diagnoses.
 """
 
@@ -77,7 +78,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=8, help="ensemble size of each diagnosis")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/blind"))
+    ap.add_argument(
+        "--summary", type=Path, metavar="TRUTH_JSON", help="print the figures of a finished run"
+    )
     args = ap.parse_args(argv)
+    if args.summary is not None:  # the figures of a finished run, again
+        records = json.loads(args.summary.read_text())
+        _summary(records, sum(r["seconds"] for r in records))
+        return 0
     rng = np.random.default_rng(args.seed)
     cases = draw_cases(rng, args.cases)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -119,9 +127,12 @@ def _summary(records: list[dict], wall_s: float) -> None:
     effects_total = effects_named = 0
     errors: list[tuple[str, str, float]] = []
     none_cases = false_alarms = 0
+    extras: list[tuple[int, str]] = []  # effects named that the case did not have
     held = []
     for r in records:
         truth, chosen = r["truth"], r["chosen"]
+        if truth:
+            extras += [(r["case"], e) for e in sorted(chosen) if e not in truth]
         if not truth:
             none_cases += 1
             false_alarms += bool(chosen)
@@ -156,6 +167,11 @@ def _summary(records: list[dict], wall_s: float) -> None:
     print(
         f"parameters within 25 %: {len(within)}/{len(errors)}; errors: "
         + ", ".join(f"{e}:{p} {100 * x:.0f} %" for e, p, x in errors)
+    )
+    print(
+        f"extra effects named beside the true ones: {len(extras)} in "
+        f"{len({c for c, _ in extras})} of {len(records) - none_cases} cases"
+        + (": " + ", ".join(f"case {c} {e}" for c, e in extras) if extras else "")
     )
     print(f"false alarms on none: {false_alarms}/{none_cases} (target 0)")
     if held:

@@ -35,6 +35,16 @@ class EffectSpec:
     secondary: dict[str, float] = field(default_factory=dict)
     physics: str = ""
     resimulate: bool = True  # False: acts on the instruments only, the truth is reused
+    #: the least value the primary may take (the shear exponent: 0), whatever the baseline
+    floor: float | None = None
+
+    def bounds(self, baseline: float | None = None) -> tuple[float, float]:
+        """``a_bounds``, narrowed where the baseline would put the primary below ``floor``
+        (a flight's own shear exponent is the baseline of ``wind_shear``)."""
+        lo, hi = self.a_bounds
+        if self.floor is not None:
+            lo = min(max(lo, self.coordinate_of(self.floor, baseline)), hi)
+        return lo, hi
 
     def value(self, a: float, baseline: float | None = None) -> float:
         """The primary parameter's value at coordinate ``a``."""
@@ -126,6 +136,7 @@ EFFECTS: dict[str, EffectSpec] = {
             (-0.2, 0.4),
             physics="a different wind profile above the anemometer tower than the power law "
             "fitted to 3, 5 and 10 m",
+            floor=0.0,
         ),
         EffectSpec(
             "drag_coefficient",

@@ -229,14 +229,18 @@ def _null_z(base: Ensemble, c: float) -> list[np.ndarray]:
 
 
 def _explained(
-    z: np.ndarray, signatures: Mapping[str, np.ndarray], specs: Sequence[EffectSpec], c: float
+    z: np.ndarray,
+    signatures: Mapping[str, np.ndarray],
+    specs: Sequence[EffectSpec],
+    c: float,
+    bounds: Mapping[str, tuple[float, float]],
 ) -> dict[str, float]:
     """Per effect, the robust loss its signature removes from ``z`` at the best scale."""
     m = np.isfinite(z)
     full = float(np.sum(huber(z[m], c)))
     out = {}
     for spec in specs:
-        lo, hi = (b / spec.step for b in spec.a_bounds)
+        lo, hi = (b / spec.step for b in bounds[spec.id])
         _, loss = _fit_scale(z, signatures[spec.id], c, (min(lo, hi), max(lo, hi)))
         out[spec.id] = full - loss
     return out
@@ -335,6 +339,8 @@ def run_diagnosis(
     def spec_base(spec: EffectSpec) -> float:
         return (baselines or {}).get(spec.id, spec.baseline)
 
+    bounds = {sp.id: sp.bounds(spec_base(sp)) for sp in specs}  # in a, at this flight's baselines
+
     signatures: dict[str, np.ndarray] = {}
     say(f"signatures of {len(specs)} effects", 0.05)
     requests = [({sp.id: sp.params(sp.step, spec_base(sp))}, sig_seeds) for sp in specs]
@@ -348,8 +354,10 @@ def run_diagnosis(
     # the directional test: an effect moves many statistics a little, coherently, which the
     # whole loss barely sees; the loss its signature explains is judged against the most
     # any signature explains of a null member
-    explained0 = _explained(z0, signatures, specs, cfg.huber_c)
-    null_explained = [max(_explained(zj, signatures, specs, cfg.huber_c).values()) for zj in null_z]
+    explained0 = _explained(z0, signatures, specs, cfg.huber_c, bounds)
+    null_explained = [
+        max(_explained(zj, signatures, specs, cfg.huber_c, bounds).values()) for zj in null_z
+    ]
     sig0 = max(explained0.values()) if explained0 else 0.0
     sig_threshold = cfg.signature_factor * max(null_explained)
     tests = {
@@ -383,7 +391,7 @@ def run_diagnosis(
     )
     cands = []
     for spec in specs:
-        lo, hi = (b / spec.step for b in spec.a_bounds)
+        lo, hi = (b / spec.step for b in bounds[spec.id])
         a, loss = _fit_scale(z0, signatures[spec.id], cfg.huber_c, (min(lo, hi), max(lo, hi)))
         cands.append(
             Candidate(
@@ -423,7 +431,8 @@ def run_diagnosis(
             # sim-against-sim null on all of them, there is nothing more to add
             zr = st.z(current_mean)
             left = [sp for sp in specs if all(sp.id != c.id for c, _, _ in chosen)]
-            rest_sig = max(_explained(zr, signatures, left, cfg.huber_c).values(), default=0.0)
+            rest = _explained(zr, signatures, left, cfg.huber_c, bounds)
+            rest_sig = max(rest.values(), default=0.0)
             rest_top = _top_loss(zr, cfg.top_m, cfg.top_clip)
             far = int(np.sum(np.abs(zr) > cfg.z_flag)) >= cfg.min_flagged
             if not (
@@ -438,7 +447,7 @@ def run_diagnosis(
         for spec in specs:
             if any(sp.id == spec.id for sp, _, _ in chosen):
                 continue
-            lo, hi = (b / spec.step for b in spec.a_bounds)
+            lo, hi = (b / spec.step for b in bounds[spec.id])
             _, loss_e = _fit_scale(
                 zc_round, signatures[spec.id], cfg.huber_c, (min(lo, hi), max(lo, hi))
             )
@@ -473,7 +482,7 @@ def run_diagnosis(
                 train = segments != h
                 test = ~train
                 zc = st.z(current_mean)
-                lo, hi = spec.a_bounds
+                lo, hi = bounds[spec.id]
                 a_h, _ = _fit_scale(zc, s_secant, cfg.huber_c, (min(lo, hi), max(lo, hi)), train)
                 before = float(np.nansum(huber(zc[test], cfg.huber_c)))
                 after = float(np.nansum(huber(zc[test] - a_h * s_secant[test], cfg.huber_c)))
@@ -507,7 +516,7 @@ def run_diagnosis(
         resid = current_loss / max(n_stats - len(chosen), 1)
         sa = math.sqrt(max(resid, 1.0)) / (np.linalg.norm(s[m]) + 1e-30) * spec.step
         hi_v = spec.value(a + sa, spec_base(spec))
-        lo_v = spec.value(max(a - sa, spec.a_bounds[0]), spec_base(spec))
+        lo_v = spec.value(max(a - sa, bounds[spec.id][0]), spec_base(spec))
         result.chosen.append(
             Chosen(
                 spec.id, spec.params(a, spec_base(spec)), {spec.primary: abs(hi_v - lo_v) / 2}, a
@@ -533,7 +542,7 @@ def _refine(
     fitted_settings: Callable[[list[tuple[EffectSpec, float]]], Settings],
 ) -> tuple[float, np.ndarray] | None:
     """Fit the coordinate a of ``spec`` by re-simulating at estimates along the secant."""
-    lo, hi = spec.a_bounds
+    lo, hi = spec.bounds(base_value)
     zc = st.z(current_mean)
     a_step, _ = _fit_scale(
         zc,

@@ -106,3 +106,22 @@ def test_a_fudge_in_one_segment_is_not_chosen():
     assert res.verdict == "mismatch"
     assert res.chosen == []
     assert {m.segment_m for m in res.mismatches} == {15.0}
+
+
+def test_a_fit_never_takes_the_shear_exponent_below_zero():
+    """A recording that asks for less shear than there is: the fit stops at m = 0 (the
+    simulator refuses a negative exponent), from the flight's own baseline exponent."""
+    spec = EFFECTS["wind_shear"]
+    assert spec.bounds(0.11) == pytest.approx((-0.11, 0.4))
+    assert spec.bounds(0.30) == pytest.approx(spec.a_bounds)
+    toy = Toy()
+    res = run_diagnosis(
+        _recording(toy, {spec.id: {"m": spec.baseline - 2.5 * spec.step}}),
+        toy,
+        CFG,
+        baselines={spec.id: 0.05},
+    )
+    shear = next(c for c in res.candidates if c.effect == spec.id)
+    assert shear.params["m"] >= 0.0
+    assert shear.params["m"] == pytest.approx(0.0)  # it would go to 0.05 - 0.15 unbounded
+    assert all(c.params["m"] >= 0.0 for c in res.chosen if c.effect == spec.id)

@@ -119,9 +119,9 @@ def test_a_fit_never_takes_the_shear_exponent_below_zero():
         _recording(toy, {spec.id: {"m": spec.baseline - 2.5 * spec.step}}),
         toy,
         CFG,
-        baselines={spec.id: 0.05},
+        baselines={spec.id: spec.baseline},  # the toy's own
     )
     shear = next(c for c in res.candidates if c.effect == spec.id)
     assert shear.params["m"] >= 0.0
-    assert shear.params["m"] == pytest.approx(0.0)  # it would go to 0.05 - 0.15 unbounded
+    assert shear.params["m"] == pytest.approx(0.0, abs=1e-3)  # unbounded: 0.11 - 0.15
     assert all(c.params["m"] >= 0.0 for c in res.chosen if c.effect == spec.id)

@@ -233,15 +233,15 @@ def _explained(
     signatures: Mapping[str, np.ndarray],
     specs: Sequence[EffectSpec],
     c: float,
-    bounds: Mapping[str, tuple[float, float]],
+    boxes: Mapping[str, tuple[float, float]],
 ) -> dict[str, float]:
-    """Per effect, the robust loss its signature removes from ``z`` at the best scale."""
+    """Per effect, the robust loss its signature removes from ``z`` at the best scale
+    (within ``boxes``: each effect's bounds in steps)."""
     m = np.isfinite(z)
     full = float(np.sum(huber(z[m], c)))
     out = {}
     for spec in specs:
-        lo, hi = (b / spec.step for b in bounds[spec.id])
-        _, loss = _fit_scale(z, signatures[spec.id], c, (min(lo, hi), max(lo, hi)))
+        _, loss = _fit_scale(z, signatures[spec.id], c, boxes[spec.id])
         out[spec.id] = full - loss
     return out
 
@@ -340,6 +340,9 @@ def run_diagnosis(
         return (baselines or {}).get(spec.id, spec.baseline)
 
     bounds = {sp.id: sp.bounds(spec_base(sp)) for sp in specs}  # in a, at this flight's baselines
+    boxes = {  # the same in steps of a (the signatures' unit), low to high
+        sp.id: tuple(sorted(b / sp.step for b in bounds[sp.id])) for sp in specs
+    }
 
     signatures: dict[str, np.ndarray] = {}
     say(f"signatures of {len(specs)} effects", 0.05)
@@ -354,9 +357,9 @@ def run_diagnosis(
     # the directional test: an effect moves many statistics a little, coherently, which the
     # whole loss barely sees; the loss its signature explains is judged against the most
     # any signature explains of a null member
-    explained0 = _explained(z0, signatures, specs, cfg.huber_c, bounds)
+    explained0 = _explained(z0, signatures, specs, cfg.huber_c, boxes)
     null_explained = [
-        max(_explained(zj, signatures, specs, cfg.huber_c, bounds).values()) for zj in null_z
+        max(_explained(zj, signatures, specs, cfg.huber_c, boxes).values()) for zj in null_z
     ]
     sig0 = max(explained0.values()) if explained0 else 0.0
     sig_threshold = cfg.signature_factor * max(null_explained)
@@ -391,8 +394,7 @@ def run_diagnosis(
     )
     cands = []
     for spec in specs:
-        lo, hi = (b / spec.step for b in bounds[spec.id])
-        a, loss = _fit_scale(z0, signatures[spec.id], cfg.huber_c, (min(lo, hi), max(lo, hi)))
+        a, loss = _fit_scale(z0, signatures[spec.id], cfg.huber_c, boxes[spec.id])
         cands.append(
             Candidate(
                 spec.id, (loss0 - loss) / loss0, spec.params(a * spec.step, spec_base(spec)), a
@@ -431,7 +433,7 @@ def run_diagnosis(
             # sim-against-sim null on all of them, there is nothing more to add
             zr = st.z(current_mean)
             left = [sp for sp in specs if all(sp.id != c.id for c, _, _ in chosen)]
-            rest = _explained(zr, signatures, left, cfg.huber_c, bounds)
+            rest = _explained(zr, signatures, left, cfg.huber_c, boxes)
             rest_sig = max(rest.values(), default=0.0)
             rest_top = _top_loss(zr, cfg.top_m, cfg.top_clip)
             far = int(np.sum(np.abs(zr) > cfg.z_flag)) >= cfg.min_flagged
@@ -447,10 +449,7 @@ def run_diagnosis(
         for spec in specs:
             if any(sp.id == spec.id for sp, _, _ in chosen):
                 continue
-            lo, hi = (b / spec.step for b in bounds[spec.id])
-            _, loss_e = _fit_scale(
-                zc_round, signatures[spec.id], cfg.huber_c, (min(lo, hi), max(lo, hi))
-            )
+            _, loss_e = _fit_scale(zc_round, signatures[spec.id], cfg.huber_c, boxes[spec.id])
             ranked.append((loss_e, spec))
         ranked.sort(key=lambda t: t[0])
         # fit the best few, and only those that explain a fair share of what the best does

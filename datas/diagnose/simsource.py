@@ -159,8 +159,8 @@ def member_flight(
 
     The member is built in memory exactly as :func:`~datas.flight.read_flight` would read
     it from its file (:func:`~datas.sim.output.flight_in_memory`), so that its path through
-    the analysis is that of a recorded flight, at half the cost of writing and reading the
-    file. ``wind_shear``'s exponent is relative to the member's configured one.
+    the analysis is that of a recorded flight, without writing and reading the file (15 % of
+    a member's time). ``wind_shear``'s exponent is relative to the member's configured one.
     """
     member = _member_config(cfg, nuisance, seed)
     eff = effects_from_settings(settings)

@@ -5,8 +5,9 @@
 :func:`~datas.flight.read_flight` would return for the file those calls write: the same
 topics in the same order, the same columns, dtypes and values (JSON's null for NaN and
 infinity included), without encoding and decoding every message. The diagnosis's ensemble
-members take this path, so that each member is analysed exactly as its flight file would be
-at half the cost; ``tests/flight/test_memory.py`` holds the two paths to equality.
+members take this path, so that each member is analysed exactly as its flight file would be,
+without the file's 15 % of a member's time; ``tests/flight/test_memory.py`` holds the two
+paths to equality.
 """
 
 from __future__ import annotations

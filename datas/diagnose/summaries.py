@@ -3,15 +3,17 @@
 Recordings are stochastic (turbulence only partly measured), so recording and simulation
 are compared through statistics that ignore phase: log band powers of x, y, z (CG in the
 segment's wind frame) and tension, means, coherences and lags between tension and the
-geometry, kurtosis, and the direction vane's spread. Every statistic is transformed to be
-roughly Gaussian across realisations (log powers, Fisher-z coherences), so that an
-ensemble's mean and spread describe it.
+geometry, kurtosis, the direction vanes' spread, and how the vanes' and the aerostat's
+slow swings agree (a wandering direction moves them all). Every statistic is transformed to
+be roughly Gaussian across realisations (log powers, Fisher-z coherences and
+correlations), so that an ensemble's mean and spread describe it.
 
 The same function reads recorded and simulated flights: it uses the flight file only.
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass
 
@@ -60,11 +62,12 @@ COHERENCE_BANDS_HZ: tuple[tuple[float, float], ...] = ((0.02, 0.1), (0.1, 0.3), 
 
 @dataclass(frozen=True)
 class SummaryConfig:
-    """Choices of the summaries: Welch window, lag search, segment trimming."""
+    """Choices of the summaries: Welch window, lag search, segment trimming, slow blocks."""
 
     window_s: float = 100.0
     max_lag_s: float = 2.0
     settle_s: float = 0.0
+    block_s: float = 10.0
 
 
 def summary_key(
@@ -263,6 +266,8 @@ def segment_summaries(
                 )
     # the vanes: spread and slow wander of the direction (meander)
     vane_logs = []
+    vane_blocks = []
+    edges = _block_edges(t0, seg.end_s, cfg.block_s)
     for s in wind_series(flight):
         d = s.direction_between(t0, seg.end_s)
         if len(d) >= 20:
@@ -270,11 +275,61 @@ def segment_summaries(
             v = float(np.log10(np.std(dev, ddof=1) + 1e-6))
             vane_logs.append(v)
             add(f"vane_{s.height_m:g}m", "log_sigma", v)
+            m = (s.t_dir_s >= t0) & (s.t_dir_s < seg.end_s)
+            vane_blocks.append(_block_means(s.t_dir_s[m], dev, edges))
     if len(vane_logs) >= 2:
         # a wandering mean direction moves every vane alike, each one's own turbulence does
         # not: their mean is the sharper statistic of it
         add("vanes", "mean_log_sigma", float(np.mean(vane_logs)))
+        # ... and it makes the vanes' slow swings agree, where each height's own
+        # turbulence is independent of the others' (baseline-model.md): near 0 in the
+        # baseline, the common wander's share of the variance under a meander
+        pairs = [
+            _block_corr_z(vane_blocks[i], vane_blocks[j])
+            for i in range(len(vane_blocks))
+            for j in range(i + 1, len(vane_blocks))
+        ]
+        pairs = [p for p in pairs if p is not None]
+        if pairs:
+            add("vanes~vanes", "block_corr_z", float(np.mean(pairs)))
+    if vane_blocks:
+        # the aerostat follows the wander: its transverse position swings with the vanes
+        # (the baseline's aerostat turbulence is independent of every vane's)
+        vanes_mean = np.nanmean(np.vstack(vane_blocks), axis=0)
+        add("y~vanes", "block_corr_z", _block_corr_z(_block_means(track.t_s, y, edges), vanes_mean))
     return rows
+
+
+def _block_edges(t0: float, t1: float, block_s: float) -> NDArray[np.float64]:
+    n = int((t1 - t0) // block_s)
+    return t0 + block_s * np.arange(n + 1)
+
+
+def _block_means(
+    t: NDArray[np.float64], x: NDArray[np.float64], edges: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Means of ``x`` over the blocks between ``edges`` (NaN for an empty block)."""
+    if len(edges) < 2:
+        return np.empty(0)
+    k = np.searchsorted(edges, t, side="right") - 1
+    ok = (k >= 0) & (k < len(edges) - 1) & np.isfinite(x)
+    sums = np.bincount(k[ok], weights=x[ok], minlength=len(edges) - 1)
+    counts = np.bincount(k[ok], minlength=len(edges) - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+
+
+def _block_corr_z(a: NDArray[np.float64], b: NDArray[np.float64]) -> float | None:
+    """Fisher z of the correlation of two block-mean series (None for fewer than 6 blocks)."""
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < 6:
+        return None
+    a, b = a[ok] - a[ok].mean(), b[ok] - b[ok].mean()
+    den = math.sqrt(float(np.sum(a * a) * np.sum(b * b)))
+    if not den > 0:
+        return None
+    r = float(np.clip(np.sum(a * b) / den, -0.999999, 0.999999))
+    return float(np.arctanh(r))
 
 
 def flight_summaries(flight: Flight, cfg: SummaryConfig | None = None) -> pd.DataFrame:

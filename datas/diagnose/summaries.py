@@ -77,6 +77,24 @@ def summary_key(
     return f"{segment_m:g}m/{channel}/{statistic}{b}"
 
 
+def _sample_rate_hz(t: NDArray[np.float64]) -> float:
+    """The nominal rate of stamps ``t`` (s), to 1 mHz.
+
+    Stamps are float GPS seconds (about 1.4e9 in 2024), good to a few 1e-7 s, so the
+    median interval of a 10 Hz topic reads 0.0999998 or 0.1000002 depending on the date;
+    unrounded, the Welch bins would then fall on either side of a band edge that sits on
+    a bin (0.1 Hz with 100 s windows) and a statistic would depend on the date.
+    """
+    return round(1.0 / float(np.median(np.diff(t))), 3)
+
+
+def _band_mask(f: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.bool_]:
+    """Welch bins in [lo, hi), a bin on an edge going to the band above it whatever the
+    rounding of ``f`` (half a bin of tolerance)."""
+    half = 0.5 * (f[1] - f[0])
+    return (f >= lo - half) & (f < hi - half)
+
+
 def _uniform(t: NDArray[np.float64], x: NDArray[np.float64], fs: float) -> NDArray[np.float64]:
     grid = np.arange(t[0], t[-1], 1.0 / fs)
     return np.interp(grid, t, x)
@@ -106,7 +124,7 @@ def _band_powers(
     df = f[1] - f[0]
     out: list[float | None] = []
     for lo, hi in bands:
-        m = (f >= lo) & (f < hi)
+        m = _band_mask(f, lo, hi)
         if hi > fs / 2 or not m.any():
             out.append(None)
         else:
@@ -175,7 +193,7 @@ def _coherences(
     f, coh = signal.coherence(a, b, fs=fs, nperseg=nperseg, detrend="linear")
     out: list[float | None] = []
     for lo, hi in COHERENCE_BANDS_HZ:
-        m = (f >= lo) & (f < hi)
+        m = _band_mask(f, lo, hi)
         if not m.any() or hi > fs / 2:
             out.append(None)
         else:
@@ -215,7 +233,7 @@ def segment_summaries(
     if len(track) < 100:
         return rows
     x, y, z = wind_frame(track, direction_deg)
-    fs = round(1.0 / float(np.median(np.diff(track.t_s))), 6)
+    fs = _sample_rate_hz(track.t_s)
     xu, yu, zu = (_uniform(track.t_s, c, fs) for c in (x, y, z))
     horizontal = np.hypot(track.east_m, track.north_m)
     add("geometry", "mean_angle_rad", float(np.mean(np.arctan2(horizontal, track.up_m))))
@@ -235,7 +253,7 @@ def segment_summaries(
         m = (tt >= t0) & (tt < seg.end_s) & np.isfinite(T)
         tt, T = tt[m], T[m]
         if len(T) >= 100:
-            fs_t = round(1.0 / float(np.median(np.diff(tt))), 6)
+            fs_t = _sample_rate_hz(tt)
             grid = np.arange(tt[0], tt[-1], 1.0 / fs_t)
             Tu = np.interp(grid, tt, T)
             zt = np.interp(grid, track.t_s, z)

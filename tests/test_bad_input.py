@@ -407,7 +407,7 @@ MATRIX: dict[str, dict[str, Err | Ok | Started]] = {
     },
     "out-of-range": {
         "check": Err("contract violation"),
-        "analyze": Err(r"/wind/10m/speed: speed_mps is out of range .*expected >= 0"),
+        "analyze": Err(r"/wind/10m/speed: speed_mps is out of range .*expected >= -50"),
         "recover": Ok(),
         "validate": Err("out of range"),
         "diagnose": Err("out of range"),

@@ -2,7 +2,7 @@
 
 The reader keeps whatever a file holds; an analysis should not. :func:`field_problems`
 lists, per topic and numeric field of the contract's schemas, the values that are NaN or
-null, not numbers, or outside the schema's range (``speed_mps >= 0``, ``lat_deg`` -90 to
+null, not numbers, or outside the schema's range (``tow_s`` 0 to 604800, ``lat_deg`` -90 to
 90...). :func:`screen_for_analysis` turns them into one-line errors for what an analysis
 cannot do without (a position topic with finite values, the ``datas.site`` record, values
 in range on the topics it uses) and notes for the rest.

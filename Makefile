@@ -8,7 +8,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: all venv browser demo test fuzz bench blind lint format clean
+.PHONY: all venv browser demo test fuzz bench blind blind-foreign foreign lint format clean
 
 all: test
 
@@ -50,6 +50,16 @@ bench: $(STAMP)
 # The blind harness of the diagnosis (about an hour; not part of make test).
 blind: $(STAMP)
 	$(BIN)/python -m bench.blind --out out/blind
+
+# The same harness on flights written by another program: bench.pageflight, an independent
+# implementation of the baseline page that imports nothing from datas (BLIND_CASES of them).
+BLIND_CASES ?= 22
+blind-foreign: $(STAMP)
+	$(BIN)/python -m bench.blind --generator pageflight --cases $(BLIND_CASES) --out out/blind-foreign
+
+# Named cases on bench.pageflight's flights (two baselines, five effects), diagnosed --quick.
+foreign: $(STAMP)
+	$(BIN)/python -m bench.foreign --quick --out out/foreign
 
 lint: $(STAMP)
 	$(BIN)/ruff check datas tests bench fixtures

@@ -9,9 +9,12 @@ improvement, against the issue's targets (90 % named, parameters within 25 %, no
 alarm).
 
 Usage: ``python -m bench.blind [--cases 22] [--minutes 5] [--seed SECRET] [--seeds 8]
-[--out out/blind]``, or ``--summary out/blind/truth.json`` for the figures of a finished run
-(the diagnoses' time only). The secret defaults to the environment's DATAS_BLIND_SEED or a fixed
-value; the cases' truths are written to ``truth.json`` only after the diagnoses.
+[--out out/blind] [--generator pageflight]``, or ``--summary out/blind/truth.json`` for
+the figures of a finished run (the diagnoses' time only). The secret defaults to the
+environment's DATAS_BLIND_SEED or a fixed value; the cases' truths are written to
+``truth.json`` only after the diagnoses. With ``--generator pageflight`` the case flights
+come from :mod:`bench.pageflight`, an independent implementation of the baseline page (the
+same draws, another program's files).
 """
 
 from __future__ import annotations
@@ -79,6 +82,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out/blind"))
     ap.add_argument(
+        "--generator",
+        choices=("datas", "pageflight"),
+        default="datas",
+        help="who writes the case flights: the project's simulator, or bench.pageflight (an "
+        "independent implementation of the baseline page that imports nothing from datas)",
+    )
+    ap.add_argument(
         "--summary", type=Path, metavar="TRUTH_JSON", help="print the figures of a finished run"
     )
     args = ap.parse_args(argv)
@@ -94,10 +104,14 @@ def main(argv: list[str] | None = None) -> int:
     t_all = time.perf_counter()
     for i, truth in enumerate(cases):
         path = args.out / f"case{i:02d}.mcap"
-        cfg = SimConfig(effects=effects_from_settings(truth))
-        write_flight(
-            path, simulate_flight(cfg, spec, int(rng.integers(1 << 30))), notes="", truth=False
-        )
+        seed = int(rng.integers(1 << 30))
+        if args.generator == "pageflight":
+            from bench.pageflight import write_page_flight
+
+            write_page_flight(path, minutes=args.minutes, seed=seed, effects=truth)
+        else:
+            cfg = SimConfig(effects=effects_from_settings(truth))
+            write_flight(path, simulate_flight(cfg, spec, seed), notes="", truth=False)
         t0 = time.perf_counter()
         res, ctx = diagnose_flight(path, DiagnoseOptions(seeds=args.seeds, workers=args.workers))
         chosen = {c.effect: c.params for c in res.chosen}

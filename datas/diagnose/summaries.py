@@ -287,13 +287,13 @@ def segment_summaries(
     vane_blocks = []
     edges = _block_edges(t0, seg.end_s, cfg.block_s)
     for s in wind_series(flight):
-        d = s.direction_between(t0, seg.end_s)
+        m = (s.t_dir_s >= t0) & (s.t_dir_s < seg.end_s)
+        d = s.direction_deg[m]
         if len(d) >= 20:
             dev = (d - circular_mean_deg(d) + 180.0) % 360.0 - 180.0
             v = float(np.log10(np.std(dev, ddof=1) + 1e-6))
             vane_logs.append(v)
             add(f"vane_{s.height_m:g}m", "log_sigma", v)
-            m = (s.t_dir_s >= t0) & (s.t_dir_s < seg.end_s)
             vane_blocks.append(_block_means(s.t_dir_s[m], dev, edges))
     if len(vane_logs) >= 2:
         # a wandering mean direction moves every vane alike, each one's own turbulence does
@@ -313,7 +313,9 @@ def segment_summaries(
     if vane_blocks:
         # the aerostat follows the wander: its transverse position swings with the vanes
         # (the baseline's aerostat turbulence is independent of every vane's)
-        vanes_mean = np.nanmean(np.vstack(vane_blocks), axis=0)
+        with warnings.catch_warnings():  # a block no vane saw stays NaN, silently
+            warnings.simplefilter("ignore", RuntimeWarning)
+            vanes_mean = np.nanmean(np.vstack(vane_blocks), axis=0)
         add("y~vanes", "block_corr_z", _block_corr_z(_block_means(track.t_s, y, edges), vanes_mean))
     return rows
 

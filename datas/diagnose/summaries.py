@@ -89,10 +89,12 @@ def _sample_rate_hz(t: NDArray[np.float64]) -> float:
 
 
 def _band_mask(f: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.bool_]:
-    """Welch bins in [lo, hi), a bin on an edge going to the band above it whatever the
-    rounding of ``f`` (half a bin of tolerance)."""
+    """Welch bins in the band (lo, hi]: a bin on an edge goes to the band below it whatever
+    the rounding of ``f`` (half a bin of tolerance). Below, not above: the bin at 0.1 Hz
+    carries the leakage of the 15 m pendulum line (0.092 Hz), which would swamp the
+    0.1-0.2 Hz band (tried: a blind case of position noise lost its rank)."""
     half = 0.5 * (f[1] - f[0])
-    return (f >= lo - half) & (f < hi - half)
+    return (f >= lo + half) & (f < hi + half)
 
 
 def _uniform(t: NDArray[np.float64], x: NDArray[np.float64], fs: float) -> NDArray[np.float64]:

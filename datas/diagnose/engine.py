@@ -77,6 +77,9 @@ def _summaries_many(
     return [source.summaries(settings, seeds) for settings, seeds in requests]
 
 
+_SCALE_GRID = 41  # grid points over an effect's box before the scale's line search
+
+
 def huber(z: np.ndarray, c: float, clip: float = 6.0) -> np.ndarray:
     """Huber's loss, z^2 inside |z| <= c and linear beyond, held constant past ``clip``.
 
@@ -270,11 +273,26 @@ def _fit_scale(
     if not m.any() or not np.any(s[m]):
         return 0.0, float(np.nansum(huber(z0[m], c)))
 
-    def f(a: float) -> float:
-        return float(np.sum(huber(z0[m] - a * s[m], c)))
+    zm, sm = z0[m], s[m]
 
-    res = minimize_scalar(f, bounds=bounds, method="bounded", options={"xatol": 1e-4})
-    a = float(res.x)
+    def f(a: float) -> float:
+        return float(np.sum(huber(zm - a * sm, c)))
+
+    # The capped loss is flat where every residual is past the cap, and it can have more
+    # than one valley: a grid over the box (with 0 and the least-squares scale) finds the
+    # best valley, and Brent's method refines it between the grid's neighbours.
+    lo, hi = bounds
+    grid = np.linspace(lo, hi, _SCALE_GRID)
+    a_ls = float(np.dot(zm, sm) / np.dot(sm, sm))
+    grid = np.unique(np.concatenate([grid, np.clip([0.0, a_ls], lo, hi)]))
+    losses = np.sum(huber(zm[None, :] - grid[:, None] * sm[None, :], c), axis=1)
+    i = int(np.argmin(losses))
+    a_lo, a_hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+    a = float(grid[i])
+    if a_hi > a_lo:
+        res = minimize_scalar(f, bounds=(a_lo, a_hi), method="bounded", options={"xatol": 1e-4})
+        if f(float(res.x)) <= losses[i]:
+            a = float(res.x)
     return a, f(a)
 
 

@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from datas.diagnose.effects import EFFECTS
-from datas.diagnose.engine import EngineConfig, run_diagnosis
+from datas.diagnose.engine import EngineConfig, _fit_scale, huber, run_diagnosis
 
 SEGMENTS = (15.0, 30.0, 45.0)
 N_STATS = 12
@@ -125,3 +125,15 @@ def test_a_fit_never_takes_the_shear_exponent_below_zero():
     assert shear.params["m"] >= 0.0
     assert shear.params["m"] == pytest.approx(0.0, abs=1e-3)  # unbounded: 0.11 - 0.15
     assert all(c.params["m"] >= 0.0 for c in res.chosen if c.effect == spec.id)
+
+
+def test_the_scale_search_finds_the_deep_valley_of_the_capped_loss():
+    """Nine statistics want a = 10 and two want a = 65; past the cap the loss is flat, so a
+    line search from the box's golden-section points settles in the shallow valley at 65."""
+    rng = np.random.default_rng(1)
+    s = np.r_[np.ones(9), np.ones(2), np.zeros(200)]
+    z = np.r_[np.full(9, 10.0), np.full(2, 65.0), rng.normal(size=200)]
+    a, loss = _fit_scale(z, s, 3.0, (0.0, 100.0))
+    assert a == pytest.approx(10.0, abs=1e-3)
+    assert loss == pytest.approx(float(np.sum(huber(z - 10.0 * s, 3.0))))
+    assert loss < float(np.sum(huber(z - 65.0 * s, 3.0))) - 100.0

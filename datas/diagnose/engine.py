@@ -288,12 +288,12 @@ def _fit_scale(
     losses = np.sum(huber(zm[None, :] - grid[:, None] * sm[None, :], c), axis=1)
     i = int(np.argmin(losses))
     a_lo, a_hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-    a = float(grid[i])
+    a, loss = float(grid[i]), float(losses[i])
     if a_hi > a_lo:
         res = minimize_scalar(f, bounds=(a_lo, a_hi), method="bounded", options={"xatol": 1e-4})
-        if f(float(res.x)) <= losses[i]:
-            a = float(res.x)
-    return a, f(a)
+        if res.fun <= loss:
+            a, loss = float(res.x), float(res.fun)
+    return a, loss
 
 
 def run_diagnosis(

@@ -120,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
             "truth": truth,
             "verdict": res.verdict,
             "chosen": chosen,
+            "uncertainty": {c.effect: c.uncertainty for c in res.chosen},
             "fit": res.fit,
             "seconds": time.perf_counter() - t0,
             "top": [c.effect for c in res.candidates[:3]],
@@ -140,6 +141,7 @@ def _summary(records: list[dict], wall_s: float) -> None:
     confusion: Counter[tuple[str, str]] = Counter()
     effects_total = effects_named = 0
     errors: list[tuple[str, str, float]] = []
+    covered: list[bool] = []  # the truth within two stated uncertainties of the fit
     none_cases = false_alarms = 0
     extras: list[tuple[int, str]] = []  # effects named that the case did not have
     held = []
@@ -166,6 +168,9 @@ def _summary(records: list[dict], wall_s: float) -> None:
                         if b is None:
                             continue  # secondary parameters are held, not fitted
                         errors.append((eid, p, abs(chosen[eid][p] - v) / abs(v - b)))
+                        u = r.get("uncertainty", {}).get(eid, {}).get(p)
+                        if u is not None:
+                            covered.append(abs(chosen[eid][p] - v) <= 2 * u)
         f = r["fit"]
         if f.get("heldout_before"):
             held.append(1 - f["heldout_after"] / f["heldout_before"])
@@ -182,6 +187,11 @@ def _summary(records: list[dict], wall_s: float) -> None:
         f"parameters within 25 %: {len(within)}/{len(errors)}; errors: "
         + ", ".join(f"{e}:{p} {100 * x:.0f} %" for e, p, x in errors)
     )
+    if covered:
+        print(
+            f"truth within 2 stated uncertainties of the fit: {sum(covered)}/{len(covered)} "
+            "(about 95 % expected where the uncertainty is honest)"
+        )
     print(
         f"extra effects named beside the true ones: {len(extras)} in "
         f"{len({c for c, _ in extras})} of {len(records) - none_cases} cases"

@@ -445,6 +445,7 @@ def run_diagnosis(
     def fitted_settings(extra: list[tuple[EffectSpec, float]]) -> Settings:
         return {sp.id: sp.params(a, spec_base(sp)) for sp, a in extra}
 
+    secants: dict[str, np.ndarray] = {}  # z per unit of a, from the model before the effect
     for round_ in range(cfg.max_effects):
         if round_ > 0:
             # what is left, by the same three tests as the detection: within the
@@ -515,11 +516,12 @@ def run_diagnosis(
             bic_old = current_loss + (k - 1) * penalty
             result.heldout[spec.id] = held
             if improves and bic_new < bic_old and (best is None or loss_a < best[2]):
-                best = (spec, a, loss_a, mean_a, held)
+                best = (spec, a, loss_a, mean_a, held, s_secant)
         if best is None:
             break
-        spec, a, loss_a, mean_a, held = best
+        spec, a, loss_a, mean_a, held, s_secant = best
         chosen.append((spec, a, mean_a))
+        secants[spec.id] = s_secant
         current_mean, current_loss = mean_a, loss_a
         if round_ == 0:
             h = max(held)  # the longest tether: the farthest from the others' physics
@@ -532,6 +534,11 @@ def run_diagnosis(
         m = np.isfinite(s)
         resid = current_loss / max(n_stats - len(chosen), 1)
         sa = math.sqrt(max(resid, 1.0)) / (np.linalg.norm(s[m]) + 1e-30) * spec.step
+        # the curvature's figure treats the statistics as independent, which those the
+        # flight's conditions move together (the mean geometry under the 10 m wind's
+        # sampling error) are not; the scatter of the same fit on the null's members (a
+        # parametric bootstrap: each member drew its own conditions) is the honest figure
+        sa = max(sa, _null_scatter(null_z, secants[spec.id], cfg.huber_c, bounds[spec.id]))
         hi_v = spec.value(a + sa, spec_base(spec))
         lo_v = spec.value(max(a - sa, bounds[spec.id][0]), spec_base(spec))
         result.chosen.append(
@@ -543,6 +550,18 @@ def run_diagnosis(
     result.simulations = sims
     say("done", 1.0)
     return result
+
+
+def _null_scatter(
+    null_z: Sequence[np.ndarray], s: np.ndarray, c: float, bounds: tuple[float, float]
+) -> float:
+    """Standard deviation of the scale fitted along ``s`` to each null member's z-scores:
+    the estimate's sampling error where the baseline holds (in the units of ``bounds``)."""
+    if len(null_z) < 3:
+        return 0.0
+    w = abs(bounds[1] - bounds[0])
+    a = [_fit_scale(zj, s, c, (-w, w))[0] for zj in null_z]
+    return float(np.std(a, ddof=1))
 
 
 def _refine(

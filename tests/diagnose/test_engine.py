@@ -137,3 +137,35 @@ def test_the_scale_search_finds_the_deep_valley_of_the_capped_loss():
     assert a == pytest.approx(10.0, abs=1e-3)
     assert loss == pytest.approx(float(np.sum(huber(z - 10.0 * s, 3.0))))
     assert loss < float(np.sum(huber(z - 65.0 * s, 3.0))) - 100.0
+
+
+class ToyWithConditions(Toy):
+    """Each seed also draws its flight's conditions, which move every statistic along the
+    drag direction at once (a sampling error of the 10 m wind shifts the whole mean
+    geometry): the statistics are correlated, not independent."""
+
+    def summaries(self, settings, seeds):
+        out = super().summaries(settings, seeds)
+        d = np.tile(self.directions["drag_coefficient"], 3) * self.scale
+        for s, seed in zip(out, seeds, strict=True):
+            s += 1.5 * np.random.default_rng([seed, 7]).normal() * d  # 0.5 step of drag
+        return out
+
+
+def test_the_stated_uncertainty_covers_the_scatter_of_correlated_conditions():
+    """The fitted drag of flights that differ only in their conditions' draw scatters by
+    0.5 step (0.05 in C_D); the stated uncertainty must say so, not the 0.01 that treating
+    the 36 statistics as independent gives."""
+    toy = ToyWithConditions()
+    spec = EFFECTS["drag_coefficient"]
+    truth = spec.params(-3.0 * spec.step)["C_D"]
+    fitted, stated = [], []
+    for seed in range(200, 212):
+        res = run_diagnosis(_recording(toy, {spec.id: {"C_D": truth}}, seed), toy, CFG)
+        (c,) = [c for c in res.chosen if c.effect == spec.id]
+        fitted.append(c.params["C_D"])
+        stated.append(c.uncertainty["C_D"])
+    scatter = float(np.std(fitted, ddof=1))
+    assert 0.03 < scatter < 0.08  # the toy's 0.05
+    assert 0.5 * scatter < float(np.median(stated)) < 2.0 * scatter
+    assert sum(abs(f - truth) <= 2.5 * u for f, u in zip(fitted, stated, strict=True)) >= 10

@@ -795,6 +795,7 @@ def _tension_match(path: Path, fixture: Fixture) -> dict[str, _Matched]:
             pairs = _match_in_time(
                 [r.raw for r in exp], arrival,
                 [str(p["raw"]) for _, _, p in rec], [(g - origin) / 1e9 for _, g, _ in rec],
+                _match_window_s(path),
             )  # fmt: skip
         else:
             sm = difflib.SequenceMatcher(
@@ -815,13 +816,36 @@ def _tension_match(path: Path, fixture: Fixture) -> dict[str, _Matched]:
 #: stamp (fixture s): stamps are good to tens of ms, bursts late by well under a second, a
 #: busy replay at high speed a few seconds of fixture time.
 _MATCH_WINDOW_S = 10.0
+#: A host stalled this long (wall s; a loaded CI machine) delays a reading's arrival stamp by
+#: that times the replay's speed in fixture time: 20 s at 25x was seen.
+_HOST_STALL_S = 1.5
+
+
+def _match_window_s(path: Path) -> float:
+    """The match window for the flight at ``path``: :data:`_MATCH_WINDOW_S`, widened for a
+    replay that ran faster than real time (its recorder's ``time_scale``)."""
+    from mcap.reader import make_reader
+
+    scale = 1.0
+    with open(path, "rb") as f:
+        for md in make_reader(f).iter_metadata():
+            if md.name == "datas.recorder":
+                try:
+                    scale = float(md.metadata.get("time_scale", "1"))
+                except ValueError:
+                    pass
+    return max(_MATCH_WINDOW_S, _HOST_STALL_S * scale)
 
 
 def _match_in_time(
-    exp_keys: list[str], exp_t: np.ndarray, rec_keys: list[str], rec_t: list[float]
+    exp_keys: list[str],
+    exp_t: np.ndarray,
+    rec_keys: list[str],
+    rec_t: list[float],
+    window_s: float = _MATCH_WINDOW_S,
 ) -> list[tuple[int, int]]:
     """(expected, recorded) pairs: each recorded reading with the unmatched expected one of
-    its key nearest in time (after the median offset of a first pass), within the window."""
+    its key nearest in time (after the median offset of a first pass), within ``window_s``."""
     by_key: dict[str, list[int]] = {}
     for i, k in enumerate(exp_keys):
         by_key.setdefault(k, []).append(i)  # in arrival order
@@ -835,8 +859,8 @@ def _match_in_time(
                 continue
             want = t + offset
             times = exp_t[cand]
-            lo = int(np.searchsorted(times, want - _MATCH_WINDOW_S, side="left"))
-            hi = int(np.searchsorted(times, want + _MATCH_WINDOW_S, side="right"))
+            lo = int(np.searchsorted(times, want - window_s, side="left"))
+            hi = int(np.searchsorted(times, want + window_s, side="right"))
             best = None
             for c in range(lo, hi):
                 i = cand[c]

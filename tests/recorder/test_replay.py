@@ -225,3 +225,29 @@ def test_faults_lose_only_what_is_inside_the_outages(tmp_path, gnss_demo):
     assert gaps.max() > 0.5  # the gap is recorded
     for o in res.outages:
         print(f"{o.device} {o.kind} at {o.start_s:.1f} s: resumed after {o.resume_s:.2f} s")
+
+
+def test_a_reading_stamped_late_by_a_stalled_host_is_matched_at_replay_speed(tmp_path):
+    """A host stall of 0.8 s at 25x stamps a load-cell line 20 s of fixture time late: at
+    that speed it is still the same line (not one lost and one extra), at 1x it is not."""
+    from mcap.writer import Writer
+
+    from datas.recorder.replay import _match_in_time, _match_window_s
+
+    def flight(scale: float):
+        path = tmp_path / f"x{scale:g}.mcap"
+        with open(path, "wb") as f:
+            w = Writer(f)
+            w.start()
+            w.add_metadata("datas.recorder", {"time_scale": repr(scale)})
+            w.finish()
+        return path
+
+    exp_keys = ["+0101.2", "+0101.3", "+0101.2", "+0101.4"]
+    exp_t = np.array([0.0, 0.2, 30.0, 30.2])
+    rec_keys = ["+0101.2", "+0101.3", "+0101.4"]
+    rec_t = [0.01, 20.2, 30.21]  # the second line came 20 s late
+    fast = _match_in_time(exp_keys, exp_t, rec_keys, rec_t, _match_window_s(flight(25.0)))
+    assert fast == [(0, 0), (1, 1), (3, 2)]
+    slow = _match_in_time(exp_keys, exp_t, rec_keys, rec_t, _match_window_s(flight(1.0)))
+    assert slow == [(0, 0), (3, 2)]

@@ -15,7 +15,9 @@ diagnosis-notes.md lays out:
    units of the ensemble spread. Each candidate's best scale along its signature and the
    loss it leaves rank them; signatures' cosines say which are confounded.
 3. **Quantify and check.** The best candidates are fitted by re-simulating at the
-   linear estimate and refining along the secant; every fit is checked leave one
+   linear estimate and refining along the chords between the simulated points (up to
+   three ensembles); the stated uncertainty is the scatter of the same fit on the null's
+   members where that exceeds the curvature's figure; every fit is checked leave one
    segment out (real physics transfers across tether lengths, a fudge does not), and a
    candidate that does not improve the held-out segments is not chosen. A second effect
    is added greedily when it lowers the BIC and again improves the held-out segments.
@@ -113,7 +115,7 @@ class EngineConfig:
     null_factor: float = 2.0
     max_candidates_fitted: int = 3
     max_effects: int = 2
-    refine_iterations: int = 2
+    refine_iterations: int = 3
     heldout_min_gain: float = 0.05
     min_relative_gain: float = 0.3
     top_m: int = 6
@@ -590,20 +592,60 @@ def _refine(
     if abs(a) < 1e-12:
         return None
     prev = [(sp, a_) for sp, a_, _ in chosen]
-    mean_a = current_mean
+    # the ensemble means simulated so far, by a: the summaries between (and beyond) them
+    # are taken piecewise linearly, so that after the first step the fit follows the
+    # chord nearest its answer, not the secant from a = 0 (which, on a response that bends
+    # as log band powers do, stops short of the answer)
+    path: list[tuple[float, np.ndarray]] = [(0.0, current_mean)]
+    box = (min(lo, hi), max(lo, hi))
     for _ in range(cfg.refine_iterations):
         settings = fitted_settings([*prev, (spec, a)])
         ens = Ensemble.from_series(settings, ensemble(settings, seeds), keys)
-        # secant from the current model to the one simulated at a, then the best a along it
-        s = (ens.mean - current_mean) / st.sigma / a
-        a_new, _ = _fit_scale(zc, s, cfg.huber_c, (min(lo, hi), max(lo, hi)))
-        a_new = float(np.clip(a_new, lo, hi))
-        # the summaries at a_new, linearly along that secant
-        mean_a = current_mean + (ens.mean - current_mean) * (a_new / a)
+        if all(abs(a - a_) > 1e-9 * max(abs(a), 1.0) for a_, _ in path):
+            path.append((a, ens.mean))
+        a_new, _ = _fit_path(st, path, box)
         converged = abs(a_new - a) <= 0.1 * abs(a)
         a = a_new
         if converged or abs(a) < 1e-12:
             break
     if abs(a) < 1e-12:
         return None
-    return a, mean_a
+    return a, _path_mean(path, a)
+
+
+def _path_mean(path: Sequence[tuple[float, np.ndarray]], a: float) -> np.ndarray:
+    """The summaries at ``a``, piecewise linearly between the simulated ``path`` points
+    (and along the nearest chord beyond them)."""
+    pts = sorted(path, key=lambda p: p[0])
+    if len(pts) == 1:
+        return pts[0][1]
+    xs = np.array([p[0] for p in pts])
+    j = int(np.clip(np.searchsorted(xs, a) - 1, 0, len(pts) - 2))
+    (a0, m0), (a1, m1) = pts[j], pts[j + 1]
+    return m0 + (m1 - m0) * ((a - a0) / (a1 - a0))
+
+
+def _fit_path(
+    st: _Stats, path: Sequence[tuple[float, np.ndarray]], box: tuple[float, float]
+) -> tuple[float, float]:
+    """a in ``box`` minimising the robust loss of the summaries along ``path``; (a, loss).
+
+    As :func:`_fit_scale`: a grid over the box (with the simulated points), then Brent's
+    method between the best point's neighbours."""
+    lo, hi = box
+
+    def f(a: float) -> float:
+        return st.loss(_path_mean(path, a))
+
+    grid = np.unique(
+        np.concatenate([np.linspace(lo, hi, _SCALE_GRID), np.clip([p[0] for p in path], lo, hi)])
+    )
+    losses = np.array([f(float(g)) for g in grid])
+    i = int(np.argmin(losses))
+    a, loss = float(grid[i]), float(losses[i])
+    a_lo, a_hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
+    if a_hi > a_lo:
+        res = minimize_scalar(f, bounds=(a_lo, a_hi), method="bounded", options={"xatol": 1e-6})
+        if res.fun <= loss:
+            a, loss = float(res.x), float(res.fun)
+    return a, loss

@@ -169,3 +169,34 @@ def test_the_stated_uncertainty_covers_the_scatter_of_correlated_conditions():
     assert 0.03 < scatter < 0.08  # the toy's 0.05
     assert 0.5 * scatter < float(np.median(stated)) < 2.0 * scatter
     assert sum(abs(f - truth) <= 2.5 * u for f, u in zip(fitted, stated, strict=True)) >= 10
+
+
+class ToyBending(Toy):
+    """The gusts' response bends over as a log band power does: 6 log(1 + a / 2 steps)
+    sigma, 3 sigma per step at a = 0 but 6.6 sigma (not 12) at four steps."""
+
+    def mean(self, settings) -> np.ndarray:
+        rest = {k: v for k, v in settings.items() if k != "vertical_gusts"}
+        m = super().mean(rest)
+        if "vertical_gusts" in settings:
+            spec = EFFECTS["vertical_gusts"]
+            a = spec.coordinate_of(settings["vertical_gusts"]["sigma_w"]) / spec.step
+            d = np.tile(self.directions["vertical_gusts"], 3) * self.scale
+            m += 6.0 * np.log1p(max(a, -0.99) / 2.0) * d
+        return m
+
+
+def test_the_refinement_follows_a_bending_response_to_its_answer():
+    """Sixteen steps of gusts move the statistics 13 sigma, not 48: the secant from a = 0
+    overestimates the slope of a response that bends over, and two refinements along it
+    stopped at 11.3 steps (29 % short); the chords between the simulated points, three
+    times, reach 14.9."""
+    toy = ToyBending()
+    spec = EFFECTS["vertical_gusts"]
+    truth = spec.params(16.0 * spec.step)
+    res = run_diagnosis(_recording(toy, {spec.id: truth}), toy, CFG)
+    (c,) = res.chosen
+    assert c.effect == spec.id
+    steps = spec.coordinate_of(c.params["sigma_w"]) / spec.step
+    assert steps == pytest.approx(16.0, rel=0.12)
+    assert res.fit["after"] < 0.1 * res.fit["before"]

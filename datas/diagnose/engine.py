@@ -288,11 +288,18 @@ def _fit_scale(
     a_ls = float(np.dot(zm, sm) / np.dot(sm, sm))
     grid = np.unique(np.concatenate([grid, np.clip([0.0, a_ls], lo, hi)]))
     losses = np.sum(huber(zm[None, :] - grid[:, None] * sm[None, :], c), axis=1)
+    return _refine_on_grid(f, grid, losses, xatol=1e-4)
+
+
+def _refine_on_grid(
+    f: Callable[[float], float], grid: np.ndarray, losses: np.ndarray, xatol: float
+) -> tuple[float, float]:
+    """The grid's best point, refined by Brent's method between its neighbours."""
     i = int(np.argmin(losses))
     a_lo, a_hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
     a, loss = float(grid[i]), float(losses[i])
     if a_hi > a_lo:
-        res = minimize_scalar(f, bounds=(a_lo, a_hi), method="bounded", options={"xatol": 1e-4})
+        res = minimize_scalar(f, bounds=(a_lo, a_hi), method="bounded", options={"xatol": xatol})
         if res.fun <= loss:
             a, loss = float(res.x), float(res.fun)
     return a, loss
@@ -641,11 +648,4 @@ def _fit_path(
         np.concatenate([np.linspace(lo, hi, _SCALE_GRID), np.clip([p[0] for p in path], lo, hi)])
     )
     losses = np.array([f(float(g)) for g in grid])
-    i = int(np.argmin(losses))
-    a, loss = float(grid[i]), float(losses[i])
-    a_lo, a_hi = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-    if a_hi > a_lo:
-        res = minimize_scalar(f, bounds=(a_lo, a_hi), method="bounded", options={"xatol": 1e-6})
-        if res.fun <= loss:
-            a, loss = float(res.x), float(res.fun)
-    return a, loss
+    return _refine_on_grid(f, grid, losses, xatol=1e-6)

@@ -62,7 +62,7 @@ from datas.drivers.novatel import NovatelParser, NovatelPosition
 from datas.drivers.sy016 import Sy016Config, Sy016Parser, Sy016Reading
 from datas.errors import ConfigError, DatasError
 from datas.fixtures_format import Fixture, FixtureDaq, FixtureDevice, load_fixture
-from datas.flight import check_flight, iter_raw_messages
+from datas.flight import check_flight, iter_raw_messages, read_flight
 from datas.gpstime import GPS_EPOCH_POSIX_NS, week_tow_to_gpst_ns
 from datas.recorder._constants import DEFAULT_FAULTS
 from datas.recorder.config import RecorderConfig, dump_config, parse_config
@@ -824,16 +824,11 @@ _HOST_STALL_S = 1.5
 def _match_window_s(path: Path) -> float:
     """The match window for the flight at ``path``: :data:`_MATCH_WINDOW_S`, widened for a
     replay that ran faster than real time (its recorder's ``time_scale``)."""
-    from mcap.reader import make_reader
-
-    scale = 1.0
-    with open(path, "rb") as f:
-        for md in make_reader(f).iter_metadata():
-            if md.name == "datas.recorder":
-                try:
-                    scale = float(md.metadata.get("time_scale", "1"))
-                except ValueError:
-                    pass
+    rec = read_flight(path, topics=["/events"]).metadata.get("datas.recorder", {})
+    try:
+        scale = float(rec.get("time_scale", "1"))
+    except ValueError:
+        scale = 1.0
     return max(_MATCH_WINDOW_S, _HOST_STALL_S * scale)
 
 

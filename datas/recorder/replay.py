@@ -768,12 +768,14 @@ def _gnss_match(path: Path, fixture: Fixture) -> dict[str, _Matched]:
 def _tension_match(path: Path, fixture: Fixture) -> dict[str, _Matched]:
     """Each load cell's lines: the fixture's vs the flight file's, aligned in stream order.
 
-    The flight file's readings are put in arrival order by their log time (GPST, from the
-    monotonic clock: a step of the host's wall clock does not reorder them), then aligned
-    with the fixture's lines by their text (``raw``): with the fixture's GPST origin, each
-    to the line of the same text that arrived nearest its stamp (within
-    :data:`_MATCH_WINDOW_S`; a looped fixture repeats its lines), else as the longest
-    common subsequence (:class:`difflib.SequenceMatcher`).
+    The flight file's readings are taken in file order, which is the order they arrived in
+    (their reader's, kept by the writer). Neither time orders them: a burst of lines queued
+    by a stalled host is back-dated at the line's baud rate to before the chunk that came
+    ahead of it, and a step of the wall clock moves ``publish_time``. They are then aligned
+    with the fixture's lines by their text (``raw``): with the fixture's GPST origin, in
+    order and each near the time it arrived (:func:`_match_in_time`; a looped fixture
+    repeats its lines), else as the longest common subsequence
+    (:class:`difflib.SequenceMatcher`).
     """
     cells = [d for d in fixture.devices if d.type == "sy016"]
     if not cells:
@@ -787,7 +789,6 @@ def _tension_match(path: Path, fixture: Fixture) -> dict[str, _Matched]:
         for m in iter_raw_messages(path, {dc.topic}):
             p = json.loads(m.data)
             rec.append((m.publish_time, m.log_time - GPS_EPOCH_POSIX_NS, p))
-        rec.sort(key=lambda x: (x[1], x[0]))
         ends = np.array([r.end_offset for r in exp], dtype=np.int64)
         arrival = _arrivals_s(d, ends)
         origin = fixture.arrival_origin_gpst_ns
@@ -812,18 +813,22 @@ def _tension_match(path: Path, fixture: Fixture) -> dict[str, _Matched]:
     return out
 
 
-#: A recorded reading is matched with a fixture line of its text that arrived this near its
-#: stamp (fixture s): stamps are good to tens of ms, bursts late by well under a second, a
-#: busy replay at high speed a few seconds of fixture time.
+#: A recorded reading is matched with a fixture line of its text that arrived near its stamp
+#: (fixture s): stamps are good to tens of ms and a reading is never stamped before it
+#: arrived, so this much early is generous.
+_MATCH_EARLY_S = 10.0
+#: ... and late by this much (bursts after a reconnect are late by well under a second)
 _MATCH_WINDOW_S = 10.0
-#: A host stalled this long (wall s; a loaded CI machine) delays a reading's arrival stamp by
-#: that times the replay's speed in fixture time: 20 s at 25x was seen.
-_HOST_STALL_S = 1.5
+#: A host stalled this long (wall s; a loaded CI machine, or a process stopped and resumed)
+#: delays the stamps of the lines that queued meanwhile by that times the replay's speed in
+#: fixture time: 20 s at 25x was seen, 30 s at 20x with a 1.5 s stop.
+_HOST_STALL_S = 3.0
 
 
 def _match_window_s(path: Path) -> float:
-    """The match window for the flight at ``path``: :data:`_MATCH_WINDOW_S`, widened for a
-    replay that ran faster than real time (its recorder's ``time_scale``)."""
+    """How late (fixture s) a reading of the flight at ``path`` may be stamped and still be
+    matched: :data:`_MATCH_WINDOW_S`, widened for a replay that ran faster than real time
+    (its recorder's ``time_scale``)."""
     rec = read_flight(path, topics=["/events"]).metadata.get("datas.recorder", {})
     try:
         scale = float(rec.get("time_scale", "1"))
@@ -839,15 +844,23 @@ def _match_in_time(
     rec_t: list[float],
     window_s: float = _MATCH_WINDOW_S,
 ) -> list[tuple[int, int]]:
-    """(expected, recorded) pairs: each recorded reading with the unmatched expected one of
-    its key nearest in time (after the median offset of a first pass), within ``window_s``."""
+    """(expected, recorded) pairs, in stream order: the most recorded readings matched with
+    expected ones of the same key (text), each stamped at most ``window_s`` after the
+    expected one arrived and :data:`_MATCH_EARLY_S` before (after the median offset of a
+    first, nearest-in-time pass), both in order; among as many pairs, those nearest in time.
+
+    Order is what makes a burst of late stamps safe: a reading stamped 20 s late is nearer
+    in time to a later line of its text (lost in an outage, or one of a looped fixture's
+    repeats) than to its own, but a line before it in the stream cannot be matched after
+    it. Both must be in arrival order (the recorded ones in file order, not stamp order).
+    """
     by_key: dict[str, list[int]] = {}
     for i, k in enumerate(exp_keys):
         by_key.setdefault(k, []).append(i)  # in arrival order
 
-    def one_pass(offset: float) -> list[tuple[int, int]]:
-        used = np.zeros(len(exp_keys), dtype=bool)
-        pairs = []
+    def candidates(offset: float) -> list[tuple[int, int, float]]:
+        """(i, j, |dt|) of each recorded reading j and the expected ones i it may be."""
+        out = []
         for j, (k, t) in enumerate(zip(rec_keys, rec_t, strict=True)):
             cand = by_key.get(k)
             if not cand:
@@ -855,22 +868,55 @@ def _match_in_time(
             want = t + offset
             times = exp_t[cand]
             lo = int(np.searchsorted(times, want - window_s, side="left"))
-            hi = int(np.searchsorted(times, want + window_s, side="right"))
-            best = None
-            for c in range(lo, hi):
-                i = cand[c]
-                if not used[i] and (best is None or abs(exp_t[i] - want) < abs(exp_t[best] - want)):
-                    best = i
-            if best is not None:
-                used[best] = True
-                pairs.append((best, j))
-        return pairs
+            hi = int(np.searchsorted(times, want + _MATCH_EARLY_S, side="right"))
+            out.extend((cand[c], j, abs(float(times[c]) - want)) for c in range(lo, hi))
+        return out
 
-    first = one_pass(0.0)
+    first = candidates(0.0)
     if not first:
-        return first
-    offset = float(np.median([exp_t[i] - rec_t[j] for i, j in first]))
-    return sorted(one_pass(offset))
+        return []
+    nearest: dict[int, tuple[float, int]] = {}
+    for i, j, dt in first:
+        if j not in nearest or dt < nearest[j][0]:
+            nearest[j] = (dt, i)
+    offset = float(np.median([exp_t[i] - rec_t[j] for j, (_, i) in nearest.items()]))
+    return _longest_chain(candidates(offset), len(exp_keys), window_s + _MATCH_EARLY_S)
+
+
+def _longest_chain(
+    points: list[tuple[int, int, float]], n: int, span_s: float
+) -> list[tuple[int, int]]:
+    """The chain of (i, j) points increasing in both that has the most points and, among
+    those, the least total |dt| (a sparse longest common subsequence: a Fenwick tree of
+    prefix maxima over i, points taken in j order)."""
+    if not points:
+        return []
+    lam = 1.0 / (2.0 * (len(points) + 1) * max(span_s, 1e-9))  # total |dt| never outweighs a pair
+    points = sorted(points, key=lambda p: (p[1], -p[0]))  # equal j: larger i first, never chained
+    tree_v = [0.0] * (n + 1)
+    tree_p = [-1] * (n + 1)
+    pred = [-1] * len(points)
+    score = [0.0] * len(points)
+    for q, (i, _, dt) in enumerate(points):
+        best, arg = 0.0, -1
+        k = i  # prefix max over expected indices < i (tree positions 1..i)
+        while k > 0:
+            if tree_v[k] > best:
+                best, arg = tree_v[k], tree_p[k]
+            k -= k & -k
+        score[q] = best + 1.0 - lam * dt
+        pred[q] = arg
+        k = i + 1
+        while k <= n:
+            if score[q] > tree_v[k]:
+                tree_v[k], tree_p[k] = score[q], q
+            k += k & -k
+    q = max(range(len(points)), key=score.__getitem__)
+    chain = []
+    while q >= 0:
+        chain.append((points[q][0], points[q][1]))
+        q = pred[q]
+    return chain[::-1]
 
 
 def compare(

@@ -183,7 +183,7 @@ def test_faults_lose_only_what_is_inside_the_outages(tmp_path, gnss_demo):
         GNSS_DEMO, tmp_path / "faults.mcap", speed=20.0, faults=parse_faults(DEFAULT_FAULTS)
     )
     assert res.check_ok, res.violations
-    assert res.ok
+    assert res.ok, [x for x in (*res.devices, *res.tension, *res.wind) if not x.ok] or res.recorder
     base, rover = res.devices
     for d in res.devices:
         assert d.ok, d
@@ -251,3 +251,18 @@ def test_a_reading_stamped_late_by_a_stalled_host_is_matched_at_replay_speed(tmp
     assert fast == [(0, 0), (1, 1), (3, 2)]
     slow = _match_in_time(exp_keys, exp_t, rec_keys, rec_t, _match_window_s(flight(1.0)))
     assert slow == [(0, 0), (3, 2)]
+
+
+def test_a_burst_of_late_stamps_is_matched_in_stream_order():
+    """After a host stall the queued lines are stamped late together: the first is nearer in
+    time to a later line of its text (here one lost in an outage) than to its own, but it
+    came before the next line in the stream, so it is its own (nothing lost outside the
+    outage, nothing extra)."""
+    from datas.recorder.replay import _match_in_time
+
+    exp_keys = ["+0101.2", "+0101.3", "+0101.2", "+0101.4", "+0101.5"]
+    exp_t = np.array([0.0, 0.2, 8.0, 20.0, 20.2])  # the line at 8 s is lost
+    rec_keys = ["+0101.2", "+0101.3", "+0101.4", "+0101.5"]
+    rec_t = [7.9, 7.95, 20.0, 20.2]  # the first two stamped 7.9 s late
+    pairs = _match_in_time(exp_keys, exp_t, rec_keys, rec_t, 30.0)
+    assert pairs == [(0, 0), (1, 1), (3, 2), (4, 3)]

@@ -102,6 +102,24 @@ def _uniform(t: NDArray[np.float64], x: NDArray[np.float64], fs: float) -> NDArr
     return np.interp(grid, t, x)
 
 
+def _onto_grid(
+    grid: NDArray[np.float64], t0: float, xu: NDArray[np.float64], fs: float, fs_grid: float
+) -> NDArray[np.float64]:
+    """``xu`` (uniform at ``fs`` from ``t0``) at the times ``grid`` (spaced 1 / ``fs_grid``),
+    low-passed first (zero phase, below 0.4 ``fs_grid``) where ``fs`` is the faster rate.
+
+    Interpolating white position noise at another instrument's sample times averages it by
+    an amount that depends on the two clocks' phase (none at coincident samples, half at
+    midway ones), and sub-sampling folds the noise above the slower rate's Nyquist
+    frequency into its band: the coherences would then depend on when the load cell
+    happens to sample, which no page states. Filtered first, only the noise in the band is
+    left, whatever the phase."""
+    if fs > 1.25 * fs_grid and len(xu) > 30:
+        sos = signal.butter(4, 0.4 * fs_grid, fs=fs, output="sos")
+        xu = signal.sosfiltfilt(sos, xu)
+    return np.interp(grid, t0 + np.arange(len(xu)) / fs, xu)
+
+
 def _kurtosis(x: NDArray[np.float64]) -> float | None:
     """Excess kurtosis, or None for a record too flat to have one (no warnings on stderr)."""
     if len(x) < 4 or not np.std(x) > 1e-9 * (np.abs(np.mean(x)) + 1.0):
@@ -258,8 +276,8 @@ def segment_summaries(
             fs_t = _sample_rate_hz(tt)
             grid = np.arange(tt[0], tt[-1], 1.0 / fs_t)
             Tu = np.interp(grid, tt, T)
-            zt = np.interp(grid, track.t_s, z)
-            xt = np.interp(grid, track.t_s, x)
+            zt = _onto_grid(grid, float(track.t_s[0]), zu, fs, fs_t)
+            xt = _onto_grid(grid, float(track.t_s[0]), xu, fs, fs_t)
             add("tension", "mean_n", float(np.mean(T)))
             add("tension", "log_sigma", float(np.log10(np.std(T, ddof=1) + 1e-12)))
             add("tension", "kurtosis", _kurtosis(Tu))

@@ -54,3 +54,33 @@ def test_a_meander_makes_the_vanes_and_the_aerostat_swing_together(meander_pair)
         assert abs(base[key]) < 0.6, key
         assert meander[key] > 0.7, key
         assert meander[key] > base[key] + 0.5, key
+
+
+def test_coherences_do_not_depend_on_when_the_load_cell_samples():
+    """Motion of 2 cm in 0.2-1.5 Hz at 10 Hz with 2 cm of white noise, against a 5 Hz
+    tension that follows it: sampled on the positions' own instants or 0.137 s after them,
+    the coherence must read the same. Plain interpolation averages the noise by an amount
+    set by the phase (and folds the noise above 2.5 Hz into the band at coincident
+    samples): Fisher z 1.12 against 1.36."""
+    from scipy import signal
+
+    from datas.diagnose.summaries import _coherences, _onto_grid
+
+    rng = np.random.default_rng(3)
+    fs, fs_t, n = 10.0, 5.0, 36000
+    t = np.arange(n) / fs
+    sos = signal.butter(4, [0.2, 1.5], btype="band", fs=fs, output="sos")
+    motion = signal.sosfilt(sos, rng.standard_normal(n))
+    motion *= 0.02 / motion.std()
+    z = motion + 0.02 * rng.standard_normal(n)
+
+    def coherence(offset: float, filtered: bool) -> float:
+        grid = np.arange(offset, t[-1], 1 / fs_t)
+        T = 100 * np.interp(grid, t, motion) + 0.2 * rng.standard_normal(len(grid))
+        zt = _onto_grid(grid, 0.0, z, fs, fs_t) if filtered else np.interp(grid, t, z)
+        return _coherences(T, zt, fs_t, 100.0)[-1]  # the 0.3-1 Hz band
+
+    same, midway = coherence(0.0, True), coherence(0.137, True)
+    assert abs(same - midway) < 0.02 * same
+    raw_same, raw_midway = coherence(0.0, False), coherence(0.137, False)
+    assert raw_midway - raw_same > 0.15  # the defect this guards against

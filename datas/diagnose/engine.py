@@ -19,8 +19,9 @@ diagnosis-notes.md lays out:
    three ensembles); the stated uncertainty is the scatter of the same fit on the null's
    members where that exceeds the curvature's figure; every fit is checked leave one
    segment out (real physics transfers across tether lengths, a fudge does not), and a
-   candidate that does not improve the held-out segments is not chosen. A second effect
-   is added greedily when it lowers the BIC and again improves the held-out segments.
+   candidate that does not improve every held-out segment (by ``heldout_min_gain``) is
+   not chosen. A second effect is added greedily when it lowers the BIC and again
+   improves every held-out segment.
 
 The engine knows nothing of aerostats: it asks a :class:`SummarySource` for the
 summaries of ensembles at given effect settings, so the same code runs on the real
@@ -515,9 +516,10 @@ def run_diagnosis(
                 after = float(np.nansum(huber(zc[test] - a_h * s_secant[test], cfg.huber_c)))
                 held[h] = (before, after)
             gains = [(b - a_) / b if b > 0 else 0.0 for b, a_ in held.values()]
-            improves = sum(g > cfg.heldout_min_gain for g in gains) >= max(
-                1, len(gains) - 1
-            ) and sum(b for b, _ in held.values()) > sum(a_ for _, a_ in held.values())
+            # every segment, left out in turn, must be predicted better: an effect that
+            # helps two segments and not the third is fitting their noise (added mass
+            # beside the demo's gusts helped 22 % and 10 %, and 0.7 %)
+            improves = bool(gains) and all(g > cfg.heldout_min_gain for g in gains)
             # BIC, with the choice among the candidates counted (a Bonferroni-like term)
             k = len(chosen) + 1
             penalty = math.log(n_stats) + 2 * math.log(len(specs))
@@ -532,6 +534,9 @@ def run_diagnosis(
         chosen.append((spec, a, mean_a))
         secants[spec.id] = s_secant
         current_mean, current_loss = mean_a, loss_a
+        result.fit.setdefault("heldout_folds", {})[spec.id] = [
+            {"segment_m": h, "before": b, "after": a_} for h, (b, a_) in sorted(held.items())
+        ]
         if round_ == 0:
             h = max(held)  # the longest tether: the farthest from the others' physics
             result.fit.update(

@@ -89,6 +89,9 @@ def test_a_hidden_effect_is_named_and_fitted(effect_id, a_steps):
     assert abs(fitted - truth[spec.primary]) <= 0.25 * abs(truth[spec.primary] - base)
     assert res.fit["after"] < 0.5 * res.fit["before"]
     assert res.fit["heldout_after"] < res.fit["heldout_before"]
+    folds = res.fit["heldout_folds"][effect_id]
+    assert [f["segment_m"] for f in folds] == list(SEGMENTS)
+    assert all(f["after"] < 0.95 * f["before"] for f in folds)
     assert res.mismatches and all(abs(m.z) > CFG.z_flag for m in res.mismatches)
 
 
@@ -106,6 +109,22 @@ def test_a_fudge_in_one_segment_is_not_chosen():
     assert res.verdict == "mismatch"
     assert res.chosen == []
     assert {m.segment_m for m in res.mismatches} == {15.0}
+
+
+def test_an_effect_that_two_segments_show_and_the_third_refutes_is_not_chosen():
+    """Gusts in the 15 m and 30 m segments and less than half as much at 45 m: fitted on the
+    first two, the 45 m segment, left out, is predicted worse (the two others better, and
+    the three together better); every segment left out must improve."""
+    toy = Toy()
+    g = EFFECTS["vertical_gusts"]
+    r = _recording(toy, {})
+    with_g = _recording(toy, {g.id: g.params(1.5 * g.step)})
+    r += (with_g - r) * np.repeat([1.0, 1.0, 0.4], N_STATS)  # same seed: the effect alone
+    res = run_diagnosis(r, toy, CFG)
+    assert res.verdict == "mismatch"
+    assert res.chosen == []
+    folds = {h: (b - a) / b for h, (b, a) in res.heldout[g.id].items()}
+    assert folds[15.0] > 0.05 and folds[30.0] > 0.05 and folds[45.0] < 0.05
 
 
 def test_a_fit_never_takes_the_shear_exponent_below_zero():

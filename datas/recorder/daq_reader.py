@@ -65,7 +65,7 @@ from datas.drivers.young05103 import (
 from datas.errors import DatasError, DeviceError
 from datas.recorder.config import DeviceConfig, nyquist_note
 from datas.recorder.items import Item, Outbox
-from datas.recorder.reader import LinkReader
+from datas.recorder.reader import HostStallGuard, LinkReader
 from datas.recorder.timesource import TimeSource
 
 __all__ = ["DaqFactory", "DaqReader", "default_daq_factory"]
@@ -229,6 +229,7 @@ class DaqReader(LinkReader):
         last_data = self._ts.monotonic_ns()
         got_data = False
         stop = self._stop
+        host = HostStallGuard()
         while not stop.is_set():
             try:
                 first, volts = daq.read_block(timeout=timeout)
@@ -238,8 +239,9 @@ class DaqReader(LinkReader):
             except (DeviceError, OSError) as e:
                 return str(e), got_data, last_data
             now = self._ts.monotonic_ns()
+            running = host.turn()
             if volts.shape[1] == 0:
-                if now - last_data > watchdog_ns:
+                if now - last_data > watchdog_ns and running:
                     return (
                         f"no samples for {(now - last_data) / _NS:.1f} s (watchdog)",
                         got_data,

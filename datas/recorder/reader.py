@@ -52,13 +52,39 @@ from datas.recorder.devices import (
 from datas.recorder.items import HOST, Item, Outbox
 from datas.recorder.timesource import TimeSource
 
-__all__ = ["DeviceReader", "DeviceSnapshot", "LinkReader", "Opener"]
+__all__ = ["DeviceReader", "DeviceSnapshot", "HostStallGuard", "LinkReader", "Opener"]
 
 #: Opens a device: ``opener(url, baud) -> Transport``.
 Opener = Callable[[str, int], Transport]
 
 _NS = 1_000_000_000
 _RATE_WINDOW_NS = 2 * _NS
+#: A turn of a read loop that took this long (real s; reads wait 0.1 s at most) means this
+#: host was not running the reader (a loaded machine, a suspended process), not that the
+#: link was silent.
+_HOST_STALL_S = 0.3
+
+
+class HostStallGuard:
+    """Whether a silence a read loop measured is the link's, or this host's own stall.
+
+    After a turn of the loop longer than ``stall_s`` (real time) the watchdog waits until
+    the loop has run ``stall_s`` again, reading the bytes that queued meanwhile: in a
+    replay at 20x a 1 s stall of the host is 20 s of fixture time, past the watchdog, and
+    on a loaded field laptop a stalled reader would otherwise drop a live link.
+    """
+
+    def __init__(self, stall_s: float = _HOST_STALL_S) -> None:
+        self._stall_s = stall_s
+        self._turn = self._awake = time.monotonic()
+
+    def turn(self) -> bool:
+        """End of a turn: True when the loop has run ``stall_s`` without a stall."""
+        real = time.monotonic()
+        if real - self._turn > self._stall_s:
+            self._awake = real
+        self._turn = real
+        return real - self._awake > self._stall_s
 
 
 def _default_opener(url: str, baud: int) -> Transport:
@@ -492,6 +518,7 @@ class DeviceReader(LinkReader):
         last_data = self._ts.monotonic_ns()
         got_data = False
         stop = self._stop
+        host = HostStallGuard()
         try:
             if not adapter.checks_replies and pending:
                 t.write(b"".join(c.encode("ascii", "replace") + b"\r\n" for c in pending))
@@ -503,6 +530,7 @@ class DeviceReader(LinkReader):
                     outstanding = (cmd, time.monotonic() + cfg.reply_timeout_s)
                 data = t.read(cfg.read_size)
                 now = self._ts.monotonic_ns()
+                running = host.turn()
                 if data:
                     last_data = now
                     got_data = True
@@ -522,7 +550,7 @@ class DeviceReader(LinkReader):
                             self._commands_done(n_ok, failures)
                 elif self._bad_log_due is not None and now >= self._bad_log_due:
                     self._log_bad_frames(now)
-                elif now - last_data > watchdog_ns:
+                elif now - last_data > watchdog_ns and running:
                     return (
                         f"silent for {(now - last_data) / _NS:.1f} s (watchdog)",
                         got_data,

@@ -211,3 +211,37 @@ class TestWatchdog:
                 if o.hits(k * len(frames[0]), (k + 1) * len(frames[0]))}  # fmt: skip
         assert got == {round(399613.0 + 0.1 * k, 1) for k in range(n)} - lost
         assert 0 < len(lost) < n
+
+    def test_a_stall_of_this_host_is_not_a_silent_link(self):
+        """The reader was not run for 0.6 s (a loaded laptop, a suspended process) while the
+        link kept sending: its read returns nothing, late, and the bytes that queued come on
+        the next. That is not a silent link: no reconnect, nothing lost. A link silent for
+        as long afterwards is still closed."""
+
+        class StallOnce(ScriptedTransport):
+            def __init__(self, chunks):
+                super().__init__(chunks, timeout=0.01)
+                self.reads = 0
+
+            def read(self, size: int = 4096) -> bytes:
+                self.reads += 1
+                if self.reads == 3:
+                    time.sleep(0.6)  # the host stalls inside the read: it returns nothing
+                    return b""
+                return super().read(size)
+
+        frames = [bestpos(k) for k in range(6)]
+        opened = []
+
+        def opener(url, baud):
+            opened.append(StallOnce(frames if not opened else []))
+            return opened[-1]
+
+        cfg = device(watchdog_s=0.3)
+        r, items, _ = run_reader(
+            cfg, opener, until=lambda r: r.snapshot().reconnects >= 1, timeout=5
+        )
+        got = [i for i in items if i.topic == "/gnss/base/position"]
+        assert len(got) == 6  # the stall did not end the session before the last frames
+        assert opened[0].reads > 6  # the session read on past the stall, then went silent
+        assert r.snapshot().reconnects == 1  # ... and the watchdog closed it then

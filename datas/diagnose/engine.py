@@ -18,10 +18,10 @@ diagnosis-notes.md lays out:
    linear estimate and refining along the chords between the simulated points (up to
    three ensembles); the stated uncertainty is the scatter of the same fit on the null's
    members where that exceeds the curvature's figure; every fit is checked leave one
-   segment out (real physics transfers across tether lengths, a fudge does not), and a
-   candidate that does not improve every held-out segment (by ``heldout_min_gain``) is
-   not chosen. A second effect is added greedily when it lowers the BIC and again
-   improves every held-out segment.
+   segment out (real physics transfers across tether lengths, a fudge does not): the
+   first effect must improve all held-out segments but one (by ``heldout_min_gain``) and
+   their total. A second effect is added greedily when it lowers the BIC and improves
+   every held-out segment: it fits what the first left, where a fudge is likeliest.
 
 The engine knows nothing of aerostats: it asks a :class:`SummarySource` for the
 summaries of ensembles at given effect settings, so the same code runs on the real
@@ -516,10 +516,15 @@ def run_diagnosis(
                 after = float(np.nansum(huber(zc[test] - a_h * s_secant[test], cfg.huber_c)))
                 held[h] = (before, after)
             gains = [(b - a_) / b if b > 0 else 0.0 for b, a_ in held.values()]
-            # every segment, left out in turn, must be predicted better: an effect that
-            # helps two segments and not the third is fitting their noise (added mass
-            # beside the demo's gusts helped 22 % and 10 %, and 0.7 %)
-            improves = bool(gains) and all(g > cfg.heldout_min_gain for g in gains)
+            # the first effect answers a mismatch the detection found: all but one of the
+            # segments left out in turn must be predicted better, and all of them together
+            # (a real drag change on another program's flight: 63 %, -4.7 %, 64 %); a
+            # further one fits what the first left, where a fudge is likeliest, so every
+            # segment must be (added mass beside the demo's gusts: 0.7 %, 22 %, 10 %)
+            need = len(gains) if chosen else max(1, len(gains) - 1)
+            improves = sum(g > cfg.heldout_min_gain for g in gains) >= need and sum(
+                b for b, _ in held.values()
+            ) > sum(a_ for _, a_ in held.values())
             # BIC, with the choice among the candidates counted (a Bonferroni-like term)
             k = len(chosen) + 1
             penalty = math.log(n_stats) + 2 * math.log(len(specs))

@@ -111,19 +111,21 @@ def test_a_fudge_in_one_segment_is_not_chosen():
     assert {m.segment_m for m in res.mismatches} == {15.0}
 
 
-def test_an_effect_that_two_segments_show_and_the_third_refutes_is_not_chosen():
-    """Gusts in the 15 m and 30 m segments and less than half as much at 45 m: fitted on the
-    first two, the 45 m segment, left out, is predicted worse (the two others better, and
-    the three together better); every segment left out must improve."""
+def test_a_second_effect_that_two_segments_show_and_the_third_refutes_is_not_chosen():
+    """Gusts everywhere, and added mass in the 15 m and 30 m segments with 0.4 of it at
+    45 m: fitted on the first two, the 45 m segment, left out, is predicted worse. A first
+    effect may miss one segment (the detection found a mismatch it answers); a second one
+    fits what the first left, and must improve every segment left out (the rule before,
+    two of three, chose the added mass)."""
     toy = Toy()
-    g = EFFECTS["vertical_gusts"]
-    r = _recording(toy, {})
-    with_g = _recording(toy, {g.id: g.params(1.5 * g.step)})
-    r += (with_g - r) * np.repeat([1.0, 1.0, 0.4], N_STATS)  # same seed: the effect alone
+    g, am = EFFECTS["vertical_gusts"], EFFECTS["added_mass"]
+    gusts = {g.id: g.params(2.0 * g.step)}
+    r = _recording(toy, gusts)
+    both = _recording(toy, {**gusts, am.id: am.params(1.5 * am.step)})
+    r += (both - r) * np.repeat([1.0, 1.0, 0.4], N_STATS)  # same seed: the effect alone
     res = run_diagnosis(r, toy, CFG)
-    assert res.verdict == "mismatch"
-    assert res.chosen == []
-    folds = {h: (b - a) / b for h, (b, a) in res.heldout[g.id].items()}
+    assert [c.effect for c in res.chosen] == ["vertical_gusts"]
+    folds = {h: (b - a) / b for h, (b, a) in res.heldout[am.id].items()}
     assert folds[15.0] > 0.05 and folds[30.0] > 0.05 and folds[45.0] < 0.05
 
 

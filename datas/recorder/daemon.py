@@ -44,6 +44,7 @@ Examples
 from __future__ import annotations
 
 import datetime as dt
+import gc
 import logging
 import os
 import queue
@@ -379,6 +380,12 @@ class Recorder:
                     opener=self._opener,
                 )
             self._readers.append(reader)
+        # what the process holds before the recording (imports, and in a test run every
+        # earlier test's objects) is left out of the cyclic collector: a full collection
+        # holds the GIL for all of it, and 0.25 s over 440 000 objects stalls every reader
+        # at once (5 s of fixture time in a replay at 20x). Undone by stop().
+        gc.collect()
+        gc.freeze()
         self._started = True
         self._writer.start()
         for r in self._readers:
@@ -397,6 +404,7 @@ class Recorder:
         -------
         RecorderResult
         """
+        gc.unfreeze()
         with self._lock:
             if self._result is not None:
                 return self._result

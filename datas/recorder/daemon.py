@@ -404,12 +404,12 @@ class Recorder:
         -------
         RecorderResult
         """
-        gc.unfreeze()
         with self._lock:
             if self._result is not None:
                 return self._result
             if not self._started:
                 raise DatasError("the recorder was not started")
+            gc.unfreeze()  # what start() froze
             errors: list[str] = []
             w = self._writer
             assert w is not None

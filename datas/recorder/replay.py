@@ -822,7 +822,7 @@ _MATCH_WINDOW_S = 10.0
 #: A host stalled this long (wall s; a loaded CI machine, or a process stopped and resumed)
 #: delays the stamps of the lines that queued meanwhile by that times the replay's speed in
 #: fixture time: 20 s at 25x was seen, 30 s at 20x with a 1.5 s stop.
-_HOST_STALL_S = 3.0
+_REPLAY_STALL_S = 3.0
 
 
 def _match_window_s(path: Path) -> float:
@@ -834,7 +834,7 @@ def _match_window_s(path: Path) -> float:
         scale = float(rec.get("time_scale", "1"))
     except ValueError:
         scale = 1.0
-    return max(_MATCH_WINDOW_S, _HOST_STALL_S * scale)
+    return max(_MATCH_WINDOW_S, _REPLAY_STALL_S * scale)
 
 
 def _match_in_time(

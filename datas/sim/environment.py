@@ -10,7 +10,8 @@ turns the configuration and seeded generators into time series that the kernels 
   ``L_u = 25 z^0.35 z0^-0.063`` (ESDU 74031), ``L_v = 0.5 L_u``; w'(t) only for the
   ``vertical_gusts`` effect (spectrum of the form of S_v);
 - synthesis by a random-phase Fourier series on a 0.05 s (or finer) grid, phases drawn from a
-  seeded ``np.random.Generator``;
+  seeded ``np.random.Generator``, its period several times the record (so that the record's
+  mean scatters as a stationary process's does);
 - the mean direction's meander (``wind_direction_meander``): a first-order Gauss-Markov
   process, one realisation for the flight;
 - anemometers at 3, 5, 10 m: ``U(h) + u'_h(t)`` and the vane ``direction + atan2(v'_h,
@@ -26,6 +27,7 @@ from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.fft import next_fast_len
 from scipy.signal import lfilter
 
 from datas.errors import SimulationError
@@ -111,17 +113,29 @@ def series_length(duration_s: float, dt_s: float) -> int:
     return max(N + (N % 2), 4) + 1
 
 
+PERIOD_FACTOR = 8
+"""A random-phase series repeats after at least this many times the length it covers."""
+
+
 def random_phase_series(
     psd: Callable[[FloatArray], FloatArray],
     duration_s: float,
     dt_s: float,
     rng: np.random.Generator,
+    period_factor: float = PERIOD_FACTOR,
 ) -> FloatArray:
     """A zero-mean Gaussian-like series of one-sided spectrum ``psd`` by random phases.
 
-    ``x(t) = sum_k sqrt(2 S(f_k) df) cos(2 pi f_k t + phi_k)``, ``f_k = k df``, ``df = 1 / T``,
-    k = 1 .. N/2 - 1 (no mean, no Nyquist term), phases uniform in [0, 2 pi); evaluated by an
-    inverse real FFT on the period ``T = N dt_s >= duration_s`` (N even).
+    ``x(t) = sum_k sqrt(2 S(f_k) df) cos(2 pi f_k t + phi_k)``, ``f_k = k df``, ``df = 1 / P``,
+    k = 1 .. M/2 - 1 (no mean, no Nyquist term), phases uniform in [0, 2 pi); evaluated by an
+    inverse real FFT of M samples on the period ``P = M dt_s >= period_factor * duration_s``,
+    of which the first :func:`series_length` cover ``duration_s``.
+
+    The period is longer than the record so that the record's mean is not zero by
+    construction: a window of length T of a stationary process has a mean of variance
+    ``~ S(0) / (2 T)``, and a series whose period is the window has none. The discrete sum
+    keeps the fraction ``1 - T / P`` of it (7/8 by default); the tower's estimate of U10 and
+    of the shear exponent, and the segment means at the aerostat, scatter as a real flight's.
 
     Parameters
     ----------
@@ -133,22 +147,28 @@ def random_phase_series(
         Sample interval (s).
     rng : numpy.random.Generator
         Source of the phases.
+    period_factor : float
+        The period over the length covered (>= 1; 1 gives a series periodic on the record).
 
     Returns
     -------
-    x : (N + 1,) array
-        Samples at t = k dt_s, k = 0..N (the last equals the first: the series is periodic).
+    x : (series_length(duration_s, dt_s),) array
+        Samples at t = k dt_s.
     """
-    N = series_length(duration_s, dt_s) - 1
-    df = 1.0 / (N * dt_s)
-    k = np.arange(1, N // 2)
+    n = series_length(duration_s, dt_s)
+    M = n - 1  # even; periodic on the record
+    if period_factor > 1.0:
+        M = next_fast_len(int(np.ceil(period_factor * M)), real=True)
+        M += M % 2
+    df = 1.0 / (M * dt_s)
+    k = np.arange(1, M // 2)
     f = k * df
     amp = np.sqrt(2.0 * psd(f) * df)
     phase = rng.uniform(0.0, 2.0 * np.pi, size=k.size)
-    c = np.zeros(N // 2 + 1, dtype=complex)
-    c[1 : N // 2] = 0.5 * N * amp * np.exp(1j * phase)
-    x = np.fft.irfft(c, n=N)
-    return np.append(x, x[0])
+    c = np.zeros(M // 2 + 1, dtype=complex)
+    c[1 : M // 2] = 0.5 * M * amp * np.exp(1j * phase)
+    x = np.fft.irfft(c, n=M)
+    return np.append(x, x[0])[:n].copy()  # the last equals the first when the period is N
 
 
 def gauss_markov(

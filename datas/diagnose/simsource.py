@@ -21,7 +21,7 @@ import pandas as pd
 
 from datas.diagnose.summaries import SummaryConfig, flight_summaries
 from datas.errors import FlightFormatError
-from datas.flight import Flight, read_flight
+from datas.flight import Flight, gpst_seconds, read_flight
 from datas.postproc.analysis import FlightAnalysis
 from datas.sim.config import AerostatParams, Effects, SimConfig, WindParams
 from datas.sim.effect_names import effects_from_page_params
@@ -145,7 +145,8 @@ def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, 
         m=max(m, 0.0),
         direction_deg=a.wind.direction_deg if a.wind.direction_deg is not None else 0.0,
     )
-    flight = read_flight(a.path, topics=["/events"])
+    ref_topic = f"/wind/{a.wind.reference_height_m:g}m/speed"
+    flight = read_flight(a.path, topics=["/events", ref_topic])
     aero = flight.aerostat
     aerostat = AerostatParams()
     if aero is not None:
@@ -167,10 +168,24 @@ def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, 
         lengths_m=lengths, segment_s=durations, name="ensemble member", truth_rate_hz=0.0
     )
     heights = list(a.wind.mean_speed_by_height) or [10.0]
+    blocks = _record_blocks(flight, ref_topic) or list(durations)
     nuisance = Nuisance.for_recording(
-        wind.U_ref, wind.I, wind.m, heights, durations, a.wind.reference_height_m
+        wind.U_ref, wind.I, wind.m, heights, blocks, a.wind.reference_height_m
     )
     return cfg, spec, nuisance
+
+
+def _record_blocks(flight: Flight, topic: str, gap_s: float = 5.0) -> list[float]:
+    """Durations (s) of the contiguous stretches of ``topic``'s samples: the anemometers'
+    estimates average over all of them (a tower that ran between segments knows more)."""
+    if topic not in flight:
+        return []
+    t = np.sort(gpst_seconds(flight.topics[topic]))
+    if t.size < 2:
+        return []
+    dt = float(np.median(np.diff(t)))
+    cut = np.flatnonzero(np.diff(t) > gap_s) + 1
+    return [float(b[-1] - b[0] + dt) for b in np.split(t, cut) if b.size >= 2]
 
 
 def _member_config(cfg: SimConfig, nuisance: Nuisance | None, seed: int) -> SimConfig:

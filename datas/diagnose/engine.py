@@ -20,8 +20,9 @@ diagnosis-notes.md lays out:
    members where that exceeds the curvature's figure; every fit is checked leave one
    segment out (real physics transfers across tether lengths, a fudge does not): the
    first effect must improve all held-out segments but one (by ``heldout_min_gain``) and
-   their total. A second effect is added greedily when it lowers the BIC and improves
-   every held-out segment: it fits what the first left, where a fudge is likeliest.
+   their total. A second effect is added greedily when it lowers the BIC, improves
+   every held-out segment and moves its parameter by more than ``min_further_z`` stated
+   uncertainties: it fits what the first left, where a fudge is likeliest.
 
 The engine knows nothing of aerostats: it asks a :class:`SummarySource` for the
 summaries of ensembles at given effect settings, so the same code runs on the real
@@ -119,6 +120,7 @@ class EngineConfig:
     refine_iterations: int = 3
     heldout_min_gain: float = 0.05
     min_relative_gain: float = 0.3
+    min_further_z: float = 2.0
     top_m: int = 6
     top_clip: float = 8.0
     top_factor: float = 1.5
@@ -531,6 +533,22 @@ def run_diagnosis(
             bic_new = loss_a + k * penalty
             bic_old = current_loss + (k - 1) * penalty
             result.heldout[spec.id] = held
+            # a further effect must also stand out of its own fit's sampling error: its
+            # change from the baseline beyond min_further_z stated uncertainties (an
+            # intensity ratio of 1.13 +- 0.10 beside a real tether stiffness is not)
+            if chosen:
+                sa = _uncertainty(
+                    spec,
+                    signatures[spec.id],
+                    s_secant,
+                    loss_a,
+                    n_stats,
+                    len(chosen) + 1,
+                    null_z,
+                    cfg,
+                    bounds[spec.id],
+                )
+                improves = improves and abs(a) >= cfg.min_further_z * sa
             if improves and bic_new < bic_old and (best is None or loss_a < best[2]):
                 best = (spec, a, loss_a, mean_a, held, s_secant)
         if best is None:
@@ -549,15 +567,17 @@ def run_diagnosis(
             )
     result.fit["after"] = current_loss
     for spec, a, _mean in chosen:
-        s = signatures[spec.id]
-        m = np.isfinite(s)
-        resid = current_loss / max(n_stats - len(chosen), 1)
-        sa = math.sqrt(max(resid, 1.0)) / (np.linalg.norm(s[m]) + 1e-30) * spec.step
-        # the curvature's figure treats the statistics as independent, which those the
-        # flight's conditions move together (the mean geometry under the 10 m wind's
-        # sampling error) are not; the scatter of the same fit on the null's members (a
-        # parametric bootstrap: each member drew its own conditions) is the honest figure
-        sa = max(sa, _null_scatter(null_z, secants[spec.id], cfg.huber_c, bounds[spec.id]))
+        sa = _uncertainty(
+            spec,
+            signatures[spec.id],
+            secants[spec.id],
+            current_loss,
+            n_stats,
+            len(chosen),
+            null_z,
+            cfg,
+            bounds[spec.id],
+        )
         hi_v = spec.value(a + sa, spec_base(spec))
         lo_v = spec.value(max(a - sa, bounds[spec.id][0]), spec_base(spec))
         result.chosen.append(
@@ -569,6 +589,28 @@ def run_diagnosis(
     result.simulations = sims
     say("done", 1.0)
     return result
+
+
+def _uncertainty(
+    spec: EffectSpec,
+    signature: np.ndarray,
+    secant: np.ndarray,
+    loss: float,
+    n_stats: int,
+    n_effects: int,
+    null_z: Sequence[np.ndarray],
+    cfg: EngineConfig,
+    bounds: tuple[float, float],
+) -> float:
+    """The stated uncertainty of a fitted coordinate a (its units)."""
+    m = np.isfinite(signature)
+    resid = loss / max(n_stats - n_effects, 1)
+    sa = math.sqrt(max(resid, 1.0)) / (np.linalg.norm(signature[m]) + 1e-30) * spec.step
+    # the curvature's figure treats the statistics as independent, which those the
+    # flight's conditions move together (the mean geometry under the 10 m wind's
+    # sampling error) are not; the scatter of the same fit on the null's members (a
+    # parametric bootstrap: each member drew its own conditions) is the honest figure
+    return max(sa, _null_scatter(null_z, secant, cfg.huber_c, bounds))
 
 
 def _null_scatter(

@@ -30,6 +30,7 @@ from datas.sim.output import FlightSpec, flight_in_memory, simulate_flight
 
 __all__ = [
     "Nuisance",
+    "stationary_errors",
     "intensity_estimate_ratio",
     "configure_from_recording",
     "effects_from_settings",
@@ -44,31 +45,70 @@ def effects_from_settings(settings: dict[str, dict[str, float]]) -> Effects:
     return effects_from_page_params(settings)
 
 
+def stationary_errors(
+    U_ref: float,
+    I: float,
+    m: float,
+    heights_m: Sequence[float],
+    durations_s: Sequence[float],
+    reference_height_m: float = 10.0,
+) -> tuple[float, float, float]:
+    """Sampling errors of the tower's U10 (relative) and m, and their correlation, for a
+    stationary wind: the page's u' at each height (its own realisation, sigma_u = I U_ref,
+    L_u(h), U(h)) over segments of ``durations_s``, each independent.
+
+    A record of length T has a mean of variance ``int S_u(f) sinc^2(f T) df`` (about
+    ``S_u(0) / 2T``); U10 is the reference anemometer's mean (brought to 10 m with the fitted
+    m), m the log-log fit over the heights, so a reading high at 10 m steepens the fit. For
+    Flight 9 (3, 5, 10 m): 3.9 % and 0.046 for 3 x 5 min, 2.8 % and 0.033 for 3 x 10 min,
+    correlated 0.74 (the notes: "about 3 %" and "+-0.03" over 30 minutes).
+    """
+    T = np.array([max(float(d), 30.0) for d in durations_s] or [1800.0])
+    hs = sorted({float(h) for h in heights_m}) or [10.0]
+    f = np.arange(int(4000 * T.max() / T.min()) + 1) * (0.05 / T.max())  # 0 .. 200 / T
+    var = []
+    for h in hs:
+        U_h = max(float(U_mean(h, U_ref, m)), 0.1)
+        S = S_u(f, I * U_ref, L_u_esdu(h), U_h)
+        v_k = [np.trapezoid(S * np.sinc(f * t) ** 2, f) for t in T]  # each segment's mean
+        var.append(float(np.sum(T**2 * np.array(v_k)) / T.sum() ** 2) / U_h**2)
+    e_var = np.array(var)
+    i_ref = int(np.argmin([abs(h - reference_height_m) for h in hs]))
+    if len(hs) < 2:
+        return float(np.sqrt(e_var[i_ref])), 0.05, 0.0  # m not fitted: its default, loosely
+    x = np.log(np.array(hs) / 10.0)
+    w_m = (x - x.mean()) / np.sum((x - x.mean()) ** 2)  # m = w_m . ln(mean_h) + c
+    w_U = np.eye(len(hs))[i_ref] + np.log(10.0 / hs[i_ref]) * w_m  # ln U10
+    sd_U = float(np.sqrt(np.sum(w_U**2 * e_var)))
+    sd_m = float(np.sqrt(np.sum(w_m**2 * e_var)))
+    return sd_U, sd_m, float(np.sum(w_U * w_m * e_var) / (sd_U * sd_m))
+
+
 @dataclass(frozen=True)
 class Nuisance:
     """Standard deviations of the configured conditions' sampling errors.
 
     The conditions a validation configures from a recording are estimates (diagnosis-notes.md:
-    over 30 minutes m scatters by about +-0.03 and U10 by about 3 %). U10 (the 10 m
-    anemometer's mean) and m (the log-log fit over the heights) are computed from the page's
-    wind (:meth:`for_recording`): a record of length T of a height's u' has a mean of
-    variance ``int S_u(f) sinc^2(f T) df`` (``~ S_u(0) / 2T``, eq. for the von Karman S_u),
-    each height its own realisation, the segments independent. For Flight 9 (3, 5, 10 m):
+    over 30 minutes m scatters by about +-0.03 and U10 by about 3 %). How much depends on
+    the synthesis, which the page leaves open. Measured under this simulator (periodic on
+    each record, as the page's independent implementation evidently is; 24 Flight 9 flights
+    of three segments, 120 s spin-up):
 
-    ==============  =========  =======  ============  =======
-    recorded        sd U10     sd m     corr(U10, m)  sd I
-    ==============  =========  =======  ============  =======
-    3 x 3 min       4.97 %     0.058    0.74          13.5 %
-    3 x 5 min       3.93 %     0.046    0.74          10.4 %
-    3 x 10 min      2.83 %     0.033    0.74          7.4 %
-    ==============  =========  =======  ============  =======
+    ==============  =========  =======  =======
+    recorded        sd U10     sd m     sd I
+    ==============  =========  =======  =======
+    3 x 3 min       2.95 %     0.027    6.2 %
+    3 x 5 min       2.25 %     0.021    4.4 %
+    3 x 10 min      1.30 %     0.013    3.3 %
+    ==============  =========  =======  =======
 
-    An estimate high at 10 m steepens the fit, hence the correlation. These agree with 300
-    simulated flights of the page's anemometers (a random-phase series whose period is 8
-    times the record: 0.94 of the sd; U10 3.6 %, m 0.043, corr 0.71 for 3 x 5 min). The
-    intensity's is measured on those flights (8.8 % for 3 x 5 min, 6.7 % for 3 x 10 min,
-    ``0.067 (1800 s / T)^0.5``) and widened by 10 %. Each ensemble member draws its
-    conditions from these (the same draw for the same seed).
+    A synthesis with a longer period (the page allows one) gives the record means of a
+    stationary process, up to twice these (:func:`stationary_errors`; another program's
+    3 x 5 min flights: m 0.035, U10 2.4 %, against 0.017 and 1.2 % here, 10 flights each).
+    :meth:`for_recording` takes for U10 and m the larger of these figures widened by 25 %
+    and 3/4 of the stationary ones (what a period of two records keeps), correlated as the
+    fit makes them; for I the figure measured here, widened by 25 %. Each ensemble member
+    draws its conditions from these (the same draw for the same seed).
     """
 
     U_ref_rel: float
@@ -85,31 +125,21 @@ class Nuisance:
         heights_m: Sequence[float],
         durations_s: Sequence[float],
         reference_height_m: float = 10.0,
+        margin: float = 1.25,
+        stationary_share: float = 0.75,
     ) -> Nuisance:
-        """The sampling errors of U10, m and I estimated from ``heights_m`` over segments of
-        ``durations_s`` under the page's wind (U_ref, I, m)."""
-        T = np.array([max(float(d), 30.0) for d in durations_s] or [1800.0])
-        hs = sorted({float(h) for h in heights_m}) or [10.0]
-        f = np.arange(int(4000 * T.max() / T.min()) + 1) * (0.05 / T.max())  # 0 .. 200 / T
-        var = []
-        for h in hs:
-            U_h = max(float(U_mean(h, U_ref, m)), 0.1)
-            S = S_u(f, I * U_ref, L_u_esdu(h), U_h)
-            v_k = [np.trapezoid(S * np.sinc(f * t) ** 2, f) for t in T]  # each segment's mean
-            var.append(float(np.sum(T**2 * np.array(v_k)) / T.sum() ** 2) / U_h**2)
-        e_var = np.array(var)
-        i_ref = int(np.argmin([abs(h - reference_height_m) for h in hs]))
-        if len(hs) >= 2:
-            x = np.log(np.array(hs) / 10.0)
-            w_m = (x - x.mean()) / np.sum((x - x.mean()) ** 2)  # m = w_m . ln(mean_h) + c
-        else:
-            w_m = np.zeros(1)
-        w_U = np.eye(len(hs))[i_ref] + np.log(10.0 / hs[i_ref]) * w_m  # ln U10
-        sd_U = float(np.sqrt(np.sum(w_U**2 * e_var)))
-        sd_m = float(np.sqrt(np.sum(w_m**2 * e_var))) if len(hs) >= 2 else 0.05
-        corr = float(np.sum(w_U * w_m * e_var) / (sd_U * sd_m)) if len(hs) >= 2 else 0.0
-        I_rel = 1.1 * 0.067 * (1800.0 / max(float(T.sum()), 60.0)) ** 0.5
-        return cls(U_ref_rel=sd_U, m=sd_m, I_rel=I_rel, corr_U_m=corr)
+        """The sampling errors of U10, m and I estimated from ``heights_m`` over stretches
+        of ``durations_s`` under the page's wind (U_ref, I, m)."""
+        r = 1800.0 / max(float(sum(durations_s)), 60.0)
+        sd_U, sd_m, corr = stationary_errors(
+            U_ref, I, m, heights_m, durations_s, reference_height_m
+        )
+        return cls(
+            U_ref_rel=max(margin * 0.013 * r**0.68, stationary_share * sd_U),
+            m=max(margin * 0.0127 * r**0.62, stationary_share * sd_m),
+            I_rel=margin * 0.033 * r**0.52,
+            corr_U_m=corr,
+        )
 
     @classmethod
     def for_duration(cls, seconds: float) -> Nuisance:
@@ -122,11 +152,11 @@ def intensity_estimate_ratio(seconds: float) -> float:
 
     The flight's intensity (the 10 m anemometer's sd over its mean) reads low on short
     records, which lack the spectrum's lowest band: measured under the baseline page (as for
-    :class:`Nuisance`), 0.946 for 3 x 3 min, 0.964 for 3 x 5 min, 0.979 for 3 x 10 min,
-    i.e. 1 - 0.0212 (1800 s / T)^0.78. The configured intensity is the measured one over
+    :class:`Nuisance`), 0.930 for 3 x 3 min, 0.951 for 3 x 5 min, 0.964 for 3 x 10 min,
+    i.e. 1 - 0.036 (1800 s / T)^0.55. The configured intensity is the measured one over
     this ratio, so that the ensemble is as turbulent as the flight was.
     """
-    return 1.0 - 0.0212 * (1800.0 / max(seconds, 60.0)) ** 0.78
+    return 1.0 - 0.036 * (1800.0 / max(seconds, 60.0)) ** 0.55
 
 
 def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, Nuisance]:

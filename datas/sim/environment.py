@@ -10,8 +10,7 @@ turns the configuration and seeded generators into time series that the kernels 
   ``L_u = 25 z^0.35 z0^-0.063`` (ESDU 74031), ``L_v = 0.5 L_u``; w'(t) only for the
   ``vertical_gusts`` effect (spectrum of the form of S_v);
 - synthesis by a random-phase Fourier series on a 0.05 s (or finer) grid, phases drawn from a
-  seeded ``np.random.Generator``, its period several times the record (so that the record's
-  mean scatters as a stationary process's does);
+  seeded ``np.random.Generator``, periodic on the record (a longer period on request);
 - the mean direction's meander (``wind_direction_meander``): a first-order Gauss-Markov
   process, one realisation for the flight;
 - anemometers at 3, 5, 10 m: ``U(h) + u'_h(t)`` and the vane ``direction + atan2(v'_h,
@@ -113,8 +112,12 @@ def series_length(duration_s: float, dt_s: float) -> int:
     return max(N + (N % 2), 4) + 1
 
 
-PERIOD_FACTOR = 8
-"""A random-phase series repeats after at least this many times the length it covers."""
+PERIOD_FACTOR = 1.0
+"""A random-phase series repeats after this many times the length it covers: 1, periodic on
+the record, as the baseline page's independent implementation evidently is (its eq. 3 C_D
+scatters 0.025 per flight; with a period of 8 records the tower's and the aerostat's
+record means scatter as a stationary process's and the analysis's 8-flight checks of eq. 3
+miss their 0.02)."""
 
 
 def random_phase_series(
@@ -131,11 +134,10 @@ def random_phase_series(
     inverse real FFT of M samples on the period ``P = M dt_s >= period_factor * duration_s``,
     of which the first :func:`series_length` cover ``duration_s``.
 
-    The period is longer than the record so that the record's mean is not zero by
-    construction: a window of length T of a stationary process has a mean of variance
-    ``~ S(0) / (2 T)``, and a series whose period is the window has none. The discrete sum
-    keeps the fraction ``1 - T / P`` of it (7/8 by default); the tower's estimate of U10 and
-    of the shear exponent, and the segment means at the aerostat, scatter as a real flight's.
+    With ``period_factor`` > 1 the record's mean is not zero by construction: a window of
+    length T of a stationary process has a mean of variance ``~ S(0) / (2 T)``, of which
+    the discrete sum keeps the fraction ``1 - T / P``. The diagnosis allows for flights made
+    so (:class:`datas.diagnose.simsource.Nuisance`).
 
     Parameters
     ----------

@@ -7,6 +7,8 @@ linear in the effect's coordinate, plus noise fixed by the seed (common random n
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -221,3 +223,26 @@ def test_the_refinement_follows_a_bending_response_to_its_answer():
     steps = spec.coordinate_of(c.params["sigma_w"]) / spec.step
     assert steps == pytest.approx(16.0, rel=0.12)
     assert res.fit["after"] < 0.1 * res.fit["before"]
+
+
+def test_a_further_effect_must_stand_out_of_its_own_uncertainty():
+    """Gusts and 1.5 steps of added mass: the further effect fitted is many of its stated
+    uncertainties from its baseline and is chosen; asked for more standard errors than its
+    fit has, it is not, though every segment left out is still predicted better (on another
+    program's flights an intensity ratio of 1.13 +- 0.10 came beside a tether stiffness,
+    every fold 8-15 % better)."""
+    toy = Toy()
+    g, am = EFFECTS["vertical_gusts"], EFFECTS["added_mass"]
+    r = _recording(toy, {g.id: g.params(2.0 * g.step), am.id: am.params(1.5 * am.step)})
+    res = run_diagnosis(r, toy, CFG)
+    first, further = res.chosen
+    spec = EFFECTS[further.effect]
+    p = spec.primary
+    z = abs(spec.coordinate_of(further.params[p])) / abs(
+        spec.coordinate_of(further.params[p] + further.uncertainty[p])
+        - spec.coordinate_of(further.params[p])
+    )
+    assert z > CFG.min_further_z
+    strict = run_diagnosis(r, toy, replace(CFG, min_further_z=1.5 * z))
+    assert [c.effect for c in strict.chosen] == [first.effect]
+    assert all((b - a) / b > 0.05 for b, a in strict.heldout[further.effect].values())

@@ -34,8 +34,7 @@ def test_baseline_inputs(base):
 def test_vertical_gusts_raise_sigma_z(base):
     r = run(vertical_gusts_sigma_w=1.0, vertical_gusts_L_w=20.0)
     assert np.array_equal(r.W[:2], base.W[:2])  # u', v' unchanged: common random numbers
-    # one record of 240 s, ~60 integral scales of L_w / U = 4 s: its sd scatters by ~9 %
-    assert np.std(r.W[2]) == pytest.approx(1.0, rel=0.25)
+    assert np.std(r.W[2]) == pytest.approx(1.0, rel=0.1)
     assert np.array_equal(r.anemometers.speed_mps, base.anemometers.speed_mps)
     assert stats(r).sigma_z > 1.1 * stats(base).sigma_z
     assert stats(r).sigma_T > stats(base).sigma_T

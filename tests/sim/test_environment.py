@@ -34,37 +34,36 @@ def series():
     rng = np.random.default_rng(11)
     u = [
         random_phase_series(partial(S_u, sigma_u=SIGMA, L_u=LU, U=U), 3600, DT, rng)
-        for _ in range(24)
+        for _ in range(6)
     ]
     v = [
         random_phase_series(partial(S_v, sigma_v=0.78, L_v=0.5 * LU, U=U), 3600, DT, rng)
-        for _ in range(24)
+        for _ in range(6)
     ]
     return np.array(u)[:, :-1], np.array(v)[:, :-1]
 
 
 def test_sigma_u_reproduced(series):
     u, v = series
-    # one record of 3600 s (20 integral scales of 20 s... L/U): its variance about its own
-    # mean scatters by ~5 %; over 24 records sigma^2 less the variance of a record's mean
-    # (S(0) / 2T = 4 sigma^2 (L / U) / 2T, 1 %), within 6 %
-    for x, sig in ((u, SIGMA), (v, 0.78)):
-        assert np.mean(np.var(x, axis=1)) == pytest.approx(sig**2, rel=0.06)
-        assert np.std(x, axis=1) == pytest.approx(np.full(24, sig), rel=0.2)
+    # the series' variance is the spectrum integrated over its resolved band (1/T .. 10 Hz),
+    # within 2 % of sigma_u^2 for a 3600 s period; deterministic amplitudes: exact per record
+    assert np.std(u, axis=1) == pytest.approx(np.full(6, SIGMA), rel=0.02)
+    assert np.std(v, axis=1) == pytest.approx(np.full(6, 0.78), rel=0.02)
+    assert abs(np.mean(u)) < 0.02
 
 
 def test_a_record_mean_scatters_as_a_stationary_process():
-    # the period is 8 times the record, so a record's mean is not zero by construction: its
+    # a period of 8 records: a record's mean is not zero by construction: its
     # variance is S(0) / (2 T) (1 - T / P) for a spectrum flat over 1 / T (L / U = 20 s,
     # T = 1200 s: S falls 2 % by f = 1 / T); 300 records, sd of the estimate 8 %
     rng = np.random.default_rng(5)
     T, dt = 1200.0, 0.2
     psd = partial(S_u, sigma_u=SIGMA, L_u=LU, U=U)
-    means = [random_phase_series(psd, T, dt, rng).mean() for _ in range(300)]
+    means = [random_phase_series(psd, T, dt, rng, period_factor=8).mean() for _ in range(300)]
     expected = psd(0.0) / (2 * T) * (1 - 1 / 8)
     assert np.var(means) == pytest.approx(expected, rel=0.25)
-    # a series periodic on its record has none of it
-    flat = [random_phase_series(psd, T, dt, rng, period_factor=1)[:-1].mean() for _ in range(20)]
+    # the default, periodic on its record, has none of it
+    flat = [random_phase_series(psd, T, dt, rng)[:-1].mean() for _ in range(20)]
     assert np.max(np.abs(flat)) < 1e-9
 
 

@@ -54,8 +54,7 @@ def test_anemometers(short_run_15):
         assert a.t_speed_s[0] == pytest.approx(0.2) and np.allclose(np.diff(a.t_speed_s), 0.2)
         assert np.allclose(np.diff(a.t_direction_s), 2.0)
         U_h = 4.55 * (a.height_m / 10.0) ** 0.11
-        # a 200 s record's mean scatters by sqrt(S_u(0) / 2T) = 0.3 m/s: within 4 of those
-        assert np.mean(a.speed_mps) == pytest.approx(U_h, abs=1.3)
+        assert np.mean(a.speed_mps) == pytest.approx(U_h, abs=0.5)
         assert np.all((a.direction_deg >= 0) & (a.direction_deg < 360))
         assert np.mean(a.direction_deg) == pytest.approx(76.95, abs=8.0)
     # averaging over 2 s smooths the direction more than 0.2 s does the speed

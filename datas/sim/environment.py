@@ -170,7 +170,9 @@ def random_phase_series(
     c = np.zeros(M // 2 + 1, dtype=complex)
     c[1 : M // 2] = 0.5 * M * amp * np.exp(1j * phase)
     x = np.fft.irfft(c, n=M)
-    return np.append(x, x[0])[:n].copy()  # the last equals the first when the period is N
+    if M == n - 1:
+        return np.append(x, x[0])  # periodic on the record: the last equals the first
+    return x[:n].copy()  # not a view that keeps the whole period alive
 
 
 def gauss_markov(

@@ -32,7 +32,7 @@ from tests.recorder.conftest import GNSS_DEMO, ROOT
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="ptys")
 
-SPEED = 20.0
+SPEED = 10.0  # a 0.1 s stall of the host is 1 s of fixture time (20x was too fast on a slow CI)
 #: One replay of the bundled fixture (141 s) with every fault below, apart in time.
 FAULTS = (
     "reboot:rover@30+4,clockstep:host@42+2,reboot:base@50+4,garbage:rover@70,"

@@ -17,12 +17,13 @@ from datas.gpstime import GPS_EPOCH_POSIX_NS, week_tow_to_gpst_ns
 from datas.recorder.replay import DEFAULT_FAULTS, expected_positions, replay
 from tests.recorder.conftest import GNSS_DEMO, ROOT
 
-SPEED = 10.0  # every ms of scheduling delay is 10 ms of fixture time: host stamps stay sharp
+SPEED = 5.0  # every ms of scheduling delay is 5 ms of fixture time: host stamps stay sharp,
+# on a slow machine too (at 10x a 2-3 ms read latency there broke the 20 ms median)
 
 
 @pytest.fixture(scope="module")
 def replayed(tmp_path_factory):
-    """`datas replay fixtures/gnss-demo --speed 25` (as a separate process) and its output."""
+    """`datas replay fixtures/gnss-demo --speed 5` (as a separate process) and its output."""
     out = tmp_path_factory.mktemp("replay") / "gnss-demo.mcap"
     r = subprocess.run(
         [sys.executable, "-m", "datas.recorder", "replay", str(GNSS_DEMO), "--speed", str(SPEED),
@@ -82,7 +83,7 @@ class TestReplay:
                     k = int(np.searchsorted(ends, pos - len(head)))
                     err.append((g - fx.arrival_origin_gpst_ns - int(dev.arrival_ns[k])) / 1e6)
             # host arrival -> GPST by the disciplined clock, against the generator's truth (ms;
-            # at 10x a millisecond of scheduling delay is 10 ms of fixture time, and the test
+            # at 5x a millisecond of scheduling delay is 5 ms of fixture time, and the test
             # machine may be busy)
             assert abs(np.median(err)) < 20 and np.percentile(np.abs(err), 75) < 150, dev.name
 
@@ -180,7 +181,7 @@ def test_faults_lose_only_what_is_inside_the_outages(tmp_path, gnss_demo):
     through the SeriaLan), corrupt bytes and an unplugged DAQ: only the readings whose bytes
     or samples the faults touched are missing, and they are counted."""
     res = replay(
-        GNSS_DEMO, tmp_path / "faults.mcap", speed=20.0, faults=parse_faults(DEFAULT_FAULTS)
+        GNSS_DEMO, tmp_path / "faults.mcap", speed=10.0, faults=parse_faults(DEFAULT_FAULTS)
     )
     assert res.check_ok, res.violations
     assert res.ok, [x for x in (*res.devices, *res.tension, *res.wind) if not x.ok] or res.recorder

@@ -9,12 +9,13 @@ improvement, against the issue's targets (90 % named, parameters within 25 %, no
 alarm).
 
 Usage: ``python -m bench.blind [--cases 22] [--minutes 5] [--seed SECRET] [--seeds 8]
-[--out out/blind] [--generator pageflight]``, or ``--summary out/blind/truth.json`` for
-the figures of a finished run (the diagnoses' time only). The secret defaults to the
-environment's DATAS_BLIND_SEED or a fixed value; the cases' truths are written to
-``truth.json`` only after the diagnoses. With ``--generator pageflight`` the case flights
-come from :mod:`bench.pageflight`, an independent implementation of the baseline page (the
-same draws, another program's files).
+[--out out/blind] [--generator pageflight] [--only 0,9]``, or ``--summary
+out/blind/truth.json`` for the figures of a finished run (the diagnoses' time only). The
+secret defaults to the environment's DATAS_BLIND_SEED or a fixed value; the cases' truths
+are written to ``truth.json`` only after the diagnoses. With ``--generator pageflight`` the
+case flights come from :mod:`bench.pageflight`, an independent implementation of the
+baseline page (the same draws, another program's files). ``--only`` diagnoses a subset of
+the same run's cases (to re-check some after a change).
 """
 
 from __future__ import annotations
@@ -89,6 +90,12 @@ def main(argv: list[str] | None = None) -> int:
         "independent implementation of the baseline page that imports nothing from datas)",
     )
     ap.add_argument(
+        "--only",
+        type=lambda s: {int(k) for k in s.split(",")},
+        metavar="I,J,...",
+        help="diagnose only these cases (the draws, flights and seeds are those of the full run)",
+    )
+    ap.add_argument(
         "--summary", type=Path, metavar="TRUTH_JSON", help="print the figures of a finished run"
     )
     args = ap.parse_args(argv)
@@ -105,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     for i, truth in enumerate(cases):
         path = args.out / f"case{i:02d}.mcap"
         seed = int(rng.integers(1 << 30))
+        if args.only is not None and i not in args.only:
+            continue
         if args.generator == "pageflight":
             from bench.pageflight import write_page_flight
 

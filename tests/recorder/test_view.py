@@ -17,7 +17,7 @@ from tests.recorder.conftest import ROOT
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="ptys")
 rr = pytest.importorskip("rerun")
 
-SPEED = 20.0
+SPEED = 10.0  # a 0.1 s stall of the host is 1 s of fixture time (20x lost DAQ scans on a slow CI)
 
 
 class BlockingRecording:

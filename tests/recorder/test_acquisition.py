@@ -28,7 +28,7 @@ from datas.recorder.devices import Sy016Adapter
 from datas.recorder.items import Item, Outbox
 from datas.recorder.replay import replay
 from datas.recorder.timesource import TimeSource
-from tests.recorder.conftest import GNSS_DEMO
+from tests.recorder.conftest import GNSS_DEMO, paced
 from tests.recorder.test_reader import LOG, run_reader
 
 pytestmark = pytest.mark.skipif(os.name != "posix", reason="sockets and select")
@@ -343,7 +343,7 @@ def test_loadcell_and_daq_faults_lose_only_the_outages_and_resume_within_5_s(tmp
     fx = excerpt(gnss_demo, 50.0)
     faults = parse_faults("silence:loadcell@22,unplug:tower@28+2,drop:loadcell@35,"
                           "silence:tower@40")  # fmt: skip
-    res = replay(fx, tmp_path / "faults.mcap", speed=5.0, faults=faults)
+    res = replay(fx, tmp_path / "faults.mcap", speed=paced(5.0), faults=faults)
     assert res.ok and res.check_ok, (res.violations, res.tension, res.wind)
     kinds = {(o.device, o.kind): o for o in res.outages}
     assert set(kinds) == {("loadcell", "silence"), ("loadcell", "drop"), ("tower", "unplug"),

@@ -28,11 +28,11 @@ from datas.recorder.config import parse_config
 from datas.recorder.daemon import Recorder
 from datas.recorder.output import EmulatedDisk, OutputFile
 from datas.recorder.replay import _tension_match, replay
-from tests.recorder.conftest import GNSS_DEMO, ROOT
+from tests.recorder.conftest import GNSS_DEMO, ROOT, paced
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="ptys")
 
-SPEED = 10.0  # a 0.1 s stall of the host is 1 s of fixture time (20x was too fast on a slow CI)
+SPEED = paced(10.0)  # a 0.1 s stall of the host is 1 s of fixture time (at 10x)
 #: One replay of the bundled fixture (141 s) with every fault below, apart in time.
 FAULTS = (
     "reboot:rover@30+4,clockstep:host@42+2,reboot:base@50+4,garbage:rover@70,"

@@ -15,9 +15,9 @@ from datas.fixtures_format import load_fixture
 from datas.flight import check_flight, iter_raw_messages, read_flight
 from datas.gpstime import GPS_EPOCH_POSIX_NS, week_tow_to_gpst_ns
 from datas.recorder.replay import DEFAULT_FAULTS, expected_positions, replay
-from tests.recorder.conftest import GNSS_DEMO, ROOT
+from tests.recorder.conftest import GNSS_DEMO, ROOT, paced
 
-SPEED = 5.0  # every ms of scheduling delay is 5 ms of fixture time: host stamps stay sharp,
+SPEED = paced(5.0)  # every ms of scheduling delay is 5 ms of fixture time: host stamps stay sharp,
 # on a slow machine too (at 10x a 2-3 ms read latency there broke the 20 ms median)
 
 
@@ -28,7 +28,7 @@ def replayed(tmp_path_factory):
     r = subprocess.run(
         [sys.executable, "-m", "datas.recorder", "replay", str(GNSS_DEMO), "--speed", str(SPEED),
          "-o", str(out), "--no-status"],
-        capture_output=True, text=True, cwd=ROOT, timeout=120,
+        capture_output=True, text=True, cwd=ROOT, timeout=600,
     )  # fmt: skip
     return r, out
 
@@ -181,7 +181,7 @@ def test_faults_lose_only_what_is_inside_the_outages(tmp_path, gnss_demo):
     through the SeriaLan), corrupt bytes and an unplugged DAQ: only the readings whose bytes
     or samples the faults touched are missing, and they are counted."""
     res = replay(
-        GNSS_DEMO, tmp_path / "faults.mcap", speed=10.0, faults=parse_faults(DEFAULT_FAULTS)
+        GNSS_DEMO, tmp_path / "faults.mcap", speed=paced(10.0), faults=parse_faults(DEFAULT_FAULTS)
     )
     assert res.check_ok, res.violations
     assert res.ok, [x for x in (*res.devices, *res.tension, *res.wind) if not x.ok] or res.recorder

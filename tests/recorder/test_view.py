@@ -12,12 +12,12 @@ import pytest
 
 from datas.fixtures_format import excerpt, save_fixture
 from datas.recorder.replay import replay
-from tests.recorder.conftest import ROOT
+from tests.recorder.conftest import ROOT, paced
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="ptys")
 rr = pytest.importorskip("rerun")
 
-SPEED = 10.0  # a 0.1 s stall of the host is 1 s of fixture time (20x lost DAQ scans on a slow CI)
+SPEED = paced(10.0)  # a 0.1 s stall of the host is 1 s of fixture time (at 10x)
 
 
 class BlockingRecording:
@@ -106,7 +106,7 @@ def run_replay(tmp_path, fixture, *extra, code=None):
         cmd = [sys.executable, "-m", "datas.recorder", *args]
     else:
         cmd = [sys.executable, "-c", code + f"\nsys.exit(main({args!r}))"]
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120), out
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600), out
 
 
 def test_replay_view_save_receives_the_readings(tmp_path, short_fixture):

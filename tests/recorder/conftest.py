@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from pathlib import Path
@@ -18,8 +19,10 @@ GNSS_DEMO = ROOT / "fixtures" / "gnss-demo"
 _LOOP_S = 0.05
 
 
+@functools.cache
 def _slowness() -> float:
-    """How many times slower than normal this machine runs a fixed piece of Python."""
+    """How many times slower than normal this machine runs a fixed piece of Python (measured
+    once a session)."""
     best = float("inf")
     for _ in range(3):
         t0 = time.perf_counter()

@@ -23,7 +23,8 @@ SPEED = paced(5.0)  # every ms of scheduling delay is 5 ms of fixture time: host
 
 @pytest.fixture(scope="module")
 def replayed(tmp_path_factory):
-    """`datas replay fixtures/gnss-demo --speed 5` (as a separate process) and its output."""
+    """`datas replay fixtures/gnss-demo --speed SPEED` (5x, paced to the machine; as a separate
+    process) and its output."""
     out = tmp_path_factory.mktemp("replay") / "gnss-demo.mcap"
     r = subprocess.run(
         [sys.executable, "-m", "datas.recorder", "replay", str(GNSS_DEMO), "--speed", str(SPEED),

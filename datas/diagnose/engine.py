@@ -39,6 +39,7 @@ from typing import Protocol
 import numpy as np
 import pandas as pd
 from scipy.optimize import minimize_scalar
+from scipy.stats import f as f_dist
 
 from datas.diagnose.effects import EFFECTS, EffectSpec
 
@@ -105,8 +106,27 @@ class EngineConfig:
     ``top_m`` z^2 beyond ``top_factor`` times the null's largest, each with at least
     ``min_flagged`` statistics beyond ``z_flag``; or the loss one effect's signature
     explains beyond ``signature_factor`` times the most the null's members get from any
-    signature (the directional test of the local approach: an effect moves many
+    signature, or beyond what the same signature explains of the null at a family-wise
+    ``effect_alpha`` (the directional test of the local approach: an effect moves many
     statistics a little, coherently).
+
+    The directional test is judged effect by effect too because the members' own sampling
+    errors (each draws its U10 and m) move the mean geometry along the drag, shear and
+    turbulence signatures: those explain up to about 100 of a null member, while a
+    signature no nuisance shares (a wandering direction moving the vanes and the aerostat's
+    slow swing together) explains at most about 15. So each signature is first made
+    orthogonal to the directions in which the conditions' draws move the statistics (U10,
+    m and I shifted by one sampling error, with common random numbers), and the test is on
+    the square of the recording's (capped) z-scores projected on what is left. Over flights
+    the baseline explains that projection is about Gaussian with a variance ``c``, which the
+    null estimates: the base members each against the others, and ``null_extra`` more
+    members (new seeds) against the whole ensemble, as the recording is. With n of them the
+    square is at most c times F(1, n) (a ratio of chi-squares), and its quantile at
+    ``effect_alpha`` over the effects is the threshold: about 16.5 c for 8 + 8 members at
+    1 %, 26 c without the extra 8. A signature carried by one or two statistics has no
+    test of its own (see :func:`_directional_test`). (A threshold of 1.5 times the null
+    members' largest would fire on a third of the flights the baseline explains over eleven
+    effects: the largest of a few is a poor estimate of the tail.)
     """
 
     seeds: int = 12
@@ -125,6 +145,8 @@ class EngineConfig:
     top_clip: float = 8.0
     top_factor: float = 1.5
     signature_factor: float = 1.5
+    effect_alpha: float = 0.01
+    null_extra: int = 8
     seed0: int = 1000
     effects: tuple[str, ...] = tuple(EFFECTS)
 
@@ -193,6 +215,10 @@ class DiagnosisResult:
     confounded: list[tuple[str, str, float]]
     fit: dict[str, object]
     z_after: dict[str, float] = field(default_factory=dict)
+    #: per effect, the directional test against its own null: ``value`` (what its
+    #: signature, clear of the conditions' directions, explains of the recording),
+    #: ``threshold`` and ``null_var`` (see :func:`_directional_test`)
+    directional: dict[str, dict[str, float]] = field(default_factory=dict)
     heldout: dict[str, dict[float, tuple[float, float]]] = field(default_factory=dict)
     simulations: int = 0
 
@@ -211,6 +237,10 @@ class _Stats:
     def z(self, mean: np.ndarray | None = None) -> np.ndarray:
         mu = self.mu if mean is None else mean
         return (self.r - mu) / self.sigma
+
+    def z_of(self, values: np.ndarray) -> np.ndarray:
+        """The z-scores of another flight's summaries against the same ensemble."""
+        return (values - self.mu) / self.sigma
 
     def loss(self, mean: np.ndarray | None = None, mask: np.ndarray | None = None) -> float:
         z = self.z(mean)
@@ -252,6 +282,49 @@ def _explained(
         _, loss = _fit_scale(z, signatures[spec.id], c, boxes[spec.id])
         out[spec.id] = full - loss
     return out
+
+
+def _directional_test(
+    z0: np.ndarray,
+    null_z: Sequence[np.ndarray],
+    s: np.ndarray,
+    nuisance: Sequence[np.ndarray],
+    box: tuple[float, float],
+    c: float,
+    t: float,
+    min_spread: float = 4.0,
+) -> dict[str, float]:
+    """One effect's directional test: the square of the (capped) z-scores' projection on
+    its signature made orthogonal to the conditions' directions ``nuisance`` (only the
+    signs ``box`` allows count), against ``t`` times the variance of the same projection
+    over the null members (``null_var``). A signature the conditions all but span, or one
+    spread over fewer than ``min_spread`` statistics (its participation ratio), has no test
+    of its own (threshold infinite)."""
+    m = np.isfinite(s)
+    for v in nuisance:
+        m &= np.isfinite(v)
+    sm = s[m]
+    if nuisance:
+        N = np.vstack([v[m] for v in nuisance]).T
+        sm = sm - N @ np.linalg.lstsq(N, sm, rcond=None)[0]
+    norm = float(np.dot(sm, sm))
+    # a signature of one or two statistics (the tether's stiffness moves one lag by a
+    # sample) is a test of those statistics, for the top test to judge: the projection
+    # inherits their tails, and the effects are too few to correct for the ~500 of them
+    spread = norm**2 / float(np.sum(sm**4)) if norm > 0.0 else 0.0
+    if norm == 0.0 or norm <= 0.05 * float(np.dot(s[m], s[m])) or spread < min_spread:
+        return {"value": 0.0, "threshold": math.inf, "null_var": math.nan}
+
+    def proj(z: np.ndarray) -> float:
+        return float(np.dot(sm, np.nan_to_num(np.clip(z[m], -c, c)))) / math.sqrt(norm)
+
+    null_var = float(np.mean([proj(zj) ** 2 for zj in null_z])) if null_z else 0.0
+    if not null_var > 0.0:
+        return {"value": 0.0, "threshold": math.inf, "null_var": math.nan}
+    p0 = proj(z0)
+    lo, hi = box
+    value = 0.0 if (lo >= 0 and p0 < 0) or (hi <= 0 and p0 > 0) else p0 * p0
+    return {"value": value, "threshold": t * null_var, "null_var": null_var}
 
 
 def _parse_key(key: str) -> tuple[float, str, str, tuple[float, float] | None]:
@@ -377,32 +450,79 @@ def run_diagnosis(
     signatures: dict[str, np.ndarray] = {}
     say(f"signatures of {len(specs)} effects", 0.05)
     requests = [({sp.id: sp.params(sp.step, spec_base(sp))}, sig_seeds) for sp in specs]
-    sims += sum(len(w) for _, w in requests)
-    for spec, (settings, _), series in zip(
-        specs, requests, _summaries_many(source, requests), strict=True
-    ):
+    # and the directions the members' own conditions scatter them in (a source that draws
+    # conditions says how to shift them)
+    conditions = list(getattr(source, "conditions", []))
+    requests += [(c, sig_seeds) for c in conditions]
+    # and more baseline members for the directional test's null (new seeds)
+    extra_seeds = [cfg.seed0 + cfg.seeds + i for i in range(cfg.null_extra)]
+    sims += sum(len(w) for _, w in requests) + len(extra_seeds)
+    answers = _summaries_many(source, requests + [({}, extra_seeds)] * bool(extra_seeds))
+    extra_z = [
+        st.z_of(np.array([s.get(k, np.nan) for k in keys], dtype=float))
+        for s in (answers[-1] if extra_seeds else [])
+    ]
+    nuisance_dirs = []
+    for i, ((settings, _), series) in enumerate(zip(requests, answers, strict=False)):
         pert = Ensemble.from_series(settings, series, keys)
-        diff = np.nanmean(pert.values - base_sig.values, axis=0)
-        signatures[spec.id] = diff / st.sigma  # z per step
+        diff = np.nanmean(pert.values - base_sig.values, axis=0) / st.sigma  # z per step
+        if i < len(specs):
+            signatures[specs[i].id] = diff
+        else:
+            nuisance_dirs.append(diff)
     # the directional test: an effect moves many statistics a little, coherently, which the
     # whole loss barely sees; the loss its signature explains is judged against the most
-    # any signature explains of a null member
+    # the same signature explains of a null member (see EngineConfig)
     explained0 = _explained(z0, signatures, specs, cfg.huber_c, boxes)
     null_explained = [
         max(_explained(zj, signatures, specs, cfg.huber_c, boxes).values()) for zj in null_z
     ]
-    sig0 = max(explained0.values()) if explained0 else 0.0
+    # the further-effect rule keeps the stricter threshold of any signature
     sig_threshold = cfg.signature_factor * max(null_explained)
+    directional_null = null_z + extra_z
+    t_effect = float(f_dist.isf(cfg.effect_alpha / max(len(specs), 1), 1, len(directional_null)))
+    directional_tests = {
+        sp.id: _directional_test(
+            z0,
+            directional_null,
+            signatures[sp.id],
+            nuisance_dirs,
+            boxes[sp.id],
+            cfg.huber_c,
+            t_effect,
+        )
+        for sp in specs
+    }
+    sig_effect = max(
+        directional_tests,
+        key=lambda e: directional_tests[e]["value"] / directional_tests[e]["threshold"],
+        default=None,
+    )
     tests = {
         "loss": {"value": loss0, "threshold": threshold},
         "top": {"value": top0, "threshold": top_threshold},
-        "signature": {"value": sig0, "threshold": sig_threshold},
+        "signature": {"value": max(explained0.values(), default=0.0), "threshold": sig_threshold},
+        # the effect whose signature stands out most against its own null
+        "effect_signature": (
+            dict(directional_tests[sig_effect]) if sig_effect else {"value": 0.0, "threshold": 0.0}
+        ),
     }
     # the loss and top tests also need a few statistics far out (one that jumps is not a
     # mismatch); the directional test needs many that move together, as a signature says
     is_mismatch = (
         (loss0 > threshold or top0 > top_threshold) and int(flagged.sum()) >= cfg.min_flagged
-    ) or sig0 > sig_threshold
+    ) or tests["signature"]["value"] > sig_threshold
+    # a mismatch only the directional test of one effect shows: the effect that stands out
+    # most against its own null is the evidence, and only it is fitted first (another would
+    # fit the flight's own sampling error, or the cross-talk of this one's signature)
+    directional = (
+        [sig_effect]
+        if not is_mismatch
+        and sig_effect is not None
+        and directional_tests[sig_effect]["value"] > directional_tests[sig_effect]["threshold"]
+        else []
+    )
+    is_mismatch = is_mismatch or bool(directional)
     result = DiagnosisResult(
         verdict="mismatch" if is_mismatch else "consistent",
         loss=loss0,
@@ -410,6 +530,7 @@ def run_diagnosis(
         threshold=threshold,
         z=dict(zip(keys, z0.tolist(), strict=True)),
         tests=tests,
+        directional=directional_tests,
         mismatches=mismatches,
         candidates=[],
         chosen=[],
@@ -485,7 +606,10 @@ def run_diagnosis(
         ranked.sort(key=lambda t: t[0])
         # fit the best few, and only those that explain a fair share of what the best does
         gain_best = current_loss - ranked[0][0] if ranked else 0.0
-        ranked = [t for t in ranked if current_loss - t[0] >= cfg.min_relative_gain * gain_best]
+        if round_ == 0 and directional:  # the directional test's effect, however little
+            ranked = [t for t in ranked if t[1].id in directional]
+        else:
+            ranked = [t for t in ranked if current_loss - t[0] >= cfg.min_relative_gain * gain_best]
         for _, spec in ranked[: cfg.max_candidates_fitted]:
             say(f"fitting {spec.id}", 0.5 + 0.4 * (round_ + 0.5) / cfg.max_effects)
             fit = _refine(

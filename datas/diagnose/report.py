@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import html
 import json
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -78,7 +79,16 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
             "threshold": res.threshold,
             "null_losses": res.null_losses,
             "statistics": len(res.z),
-            "tests": res.tests,
+            "tests": {
+                k: {q: (v if math.isfinite(v) else None) for q, v in t.items()}
+                for k, t in res.tests.items()
+            },
+            # per effect, the directional test against its own null (see the engine)
+            # (null where an effect has no test of its own)
+            "directional": {
+                e: {k: (v if math.isfinite(v) else None) for k, v in t.items()}
+                for e, t in res.directional.items()
+            },
         },
         "confounded": [{"effects": [a, b], "signature_cosine": c} for a, b, c in res.confounded],
         "simulations": res.simulations,
@@ -94,6 +104,23 @@ def _fmt_params(params: Mapping[str, float], unc: Mapping[str, float] | None = N
         u = (unc or {}).get(k)
         parts.append(f"{k} = {v:.3g}" + (f" ± {u:.2g}" if u is not None else ""))
     return ", ".join(parts)
+
+
+def _directional(res: DiagnosisResult) -> str:
+    """The sentence for a mismatch the whole loss does not show but one signature does."""
+    fired = {e: t for e, t in res.directional.items() if t["value"] > t["threshold"]}
+    if res.loss > res.threshold or not fired:
+        return ""
+    e = max(fired, key=lambda k: fired[k]["value"] / fired[k]["threshold"])
+    t = fired[e]
+    return (
+        f"The whole loss is within the simulated flights' scatter, but the statistics that "
+        f"{e.replace('_', ' ')} moves have moved together, beyond what the flight's own "
+        f"sampling of the wind would do: their projection on its signature explains "
+        f"{t['value']:.0f}, against a threshold of {t['threshold']:.0f} "
+        f"({t['threshold'] / t['null_var']:.0f} times the {t['null_var']:.1f} that "
+        f"simulated flights show)."
+    )
 
 
 def explanation(res: DiagnosisResult) -> str:
@@ -115,8 +142,11 @@ def explanation(res: DiagnosisResult) -> str:
         f"The recording differs from the baseline model: robust loss {res.loss:.0f} over {n} "
         f"statistics, against at most {null_max:.0f} between simulated flights "
         f"(threshold {res.threshold:.0f}); {len(res.mismatches)} statistics lie beyond "
-        f"|z| = 4. The largest: {what}."
+        f"|z| = 4" + (f". The largest: {what}." if top else ".")
     ]
+    directional = _directional(res)
+    if directional:
+        text.append(directional)
     if not res.chosen:
         best = res.candidates[0] if res.candidates else None
         text.append(

@@ -29,6 +29,7 @@ from datas.sim.environment import L_u_esdu, S_u, U_mean
 from datas.sim.output import FlightSpec, flight_in_memory, simulate_flight
 
 __all__ = [
+    "CONDITIONS",
     "Nuisance",
     "stationary_errors",
     "intensity_estimate_ratio",
@@ -218,14 +219,25 @@ def _record_blocks(flight: Flight, topic: str, gap_s: float = 5.0) -> list[float
     return [float(b[-1] - b[0] + dt) for b in np.split(t, cut) if b.size >= 2]
 
 
-def _member_config(cfg: SimConfig, nuisance: Nuisance | None, seed: int) -> SimConfig:
-    """The member's conditions: the configured ones plus its nuisance draw (fixed by seed)."""
+#: The settings key of a shift of the member's conditions, in standard deviations of
+#: their sampling errors (``{"U_ref": 1.0}``: U10 one sd high): not an effect of the page,
+#: the engine's nuisance directions (see :attr:`SimSummarySource.conditions`).
+CONDITIONS = "conditions"
+
+
+def _member_config(
+    cfg: SimConfig, nuisance: Nuisance | None, seed: int, shift: dict[str, float] | None = None
+) -> SimConfig:
+    """The member's conditions: the configured ones plus its nuisance draw (fixed by seed),
+    shifted by ``shift`` standard deviations (keys ``U_ref``, ``m``, ``I``)."""
     if nuisance is None:
         return cfg
     g = np.random.default_rng(np.random.SeedSequence([seed, 424242]))
     dU, dm, dI = g.standard_normal(3)
     rho = nuisance.corr_U_m
     dm = rho * dU + np.sqrt(max(1.0 - rho * rho, 0.0)) * dm
+    shift = shift or {}
+    dU, dm, dI = dU + shift.get("U_ref", 0.0), dm + shift.get("m", 0.0), dI + shift.get("I", 0.0)
     w = cfg.wind
     wind = replace(
         w,
@@ -250,7 +262,8 @@ def member_flight(
     the analysis is that of a recorded flight, without writing and reading the file (15 % of
     a member's time). ``wind_shear``'s exponent is relative to the member's configured one.
     """
-    member = _member_config(cfg, nuisance, seed)
+    settings = dict(settings)
+    member = _member_config(cfg, nuisance, seed, settings.pop(CONDITIONS, None))
     eff = effects_from_settings(settings)
     if eff.wind_shear_m is not None:
         eff = replace(eff, wind_shear_m=max(eff.wind_shear_m + member.wind.m - cfg.wind.m, 0.0))
@@ -347,6 +360,15 @@ class SimSummarySource:
         self.members += 1
         if self.on_member is not None:
             self.on_member()
+
+    @property
+    def conditions(self) -> list[dict[str, dict[str, float]]]:
+        """Settings that shift each configured condition (U10, m, I) by one standard
+        deviation of its sampling error: the directions in which the members' own draws
+        scatter the statistics (none when the members draw no conditions)."""
+        if self.nuisance is None:
+            return []
+        return [{CONDITIONS: {k: 1.0}} for k in ("U_ref", "m", "I")]
 
     @staticmethod
     def segment_of(key: str) -> float:

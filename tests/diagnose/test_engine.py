@@ -15,6 +15,7 @@ import pytest
 
 from datas.diagnose.effects import EFFECTS
 from datas.diagnose.engine import EngineConfig, _fit_scale, huber, run_diagnosis
+from datas.diagnose.report import explanation
 
 SEGMENTS = (15.0, 30.0, 45.0)
 N_STATS = 12
@@ -246,3 +247,51 @@ def test_a_further_effect_must_stand_out_of_its_own_uncertainty():
     strict = run_diagnosis(r, toy, replace(CFG, min_further_z=1.5 * z))
     assert [c.effect for c in strict.chosen] == [first.effect]
     assert all((b - a) / b > 0.05 for b, a in strict.heldout[further.effect].values())
+
+
+class ToyWithStrongConditions(ToyWithConditions):
+    """Conditions that scatter the mean geometry by two steps of drag: the drag signature
+    explains hundreds of a baseline member's loss, as the U10 and m draws make the drag,
+    shear and turbulence signatures do on real flights."""
+
+    #: the members' draws can be shifted, as the simulator's can (one sd)
+    conditions = [{"conditions": {"strong": 1.0}}]
+
+    def summaries(self, settings, seeds):
+        settings = dict(settings)
+        shift = settings.pop("conditions", {}).get("strong", 0.0)
+        out = super().summaries(settings, seeds)
+        d = np.tile(self.directions["drag_coefficient"], 3) * self.scale
+        for s, seed in zip(out, seeds, strict=True):
+            s += 6.0 * (np.random.default_rng([seed, 8]).normal() + shift) * d
+        return out
+
+
+def test_a_signature_no_condition_shares_is_judged_against_its_own_null():
+    """A small wandering direction (0.6 step: 1.8 sigma a statistic along its own
+    direction) hides under the conditions' scatter of the drag signature, which sets the
+    threshold of any signature; judged against its own null it is found, and baseline
+    flights stay consistent (the family-wise 1 % of the effect-by-effect test)."""
+    toy = ToyWithStrongConditions()
+    spec = EFFECTS["wind_direction_meander"]
+    false = [
+        seed
+        for seed in range(200, 230)
+        if run_diagnosis(_recording(toy, {}, seed), toy, CFG).verdict != "consistent"
+    ]
+    assert len(false) <= 1
+    named, wrong, said = 0, [], 0
+    for seed in range(200, 215):
+        res = run_diagnosis(
+            _recording(toy, {spec.id: spec.params(0.6 * spec.step)}, seed), toy, CFG
+        )
+        # the threshold of any signature is the conditions' (drag's): it never fires here
+        assert res.tests["signature"]["value"] < res.tests["signature"]["threshold"]
+        chosen = [c.effect for c in res.chosen]
+        named += chosen == [spec.id]
+        wrong += [e for e in chosen if e != spec.id]
+        if chosen and res.loss <= res.threshold:  # the report says which test found it
+            said += "moved together" in explanation(res)
+    assert named >= 10
+    assert wrong == []
+    assert said >= 3

@@ -83,3 +83,18 @@ def test_members_draw_correlated_conditions():
     assert abs(np.corrcoef(w[:, 0], w[:, 2])[0, 1]) < 0.1
     # the same seed, the same draw (common random numbers across candidate effects)
     assert _member_config(cfg, n, 7) == _member_config(cfg, n, 7)
+
+
+def test_a_conditions_shift_moves_a_member_by_its_sampling_errors():
+    """The engine's nuisance directions: the same draw (the same seed), shifted by one
+    standard deviation of one condition, the others untouched."""
+    n = Nuisance(U_ref_rel=0.04, m=0.03, I_rel=0.05, corr_U_m=0.7)
+    cfg = SimConfig()
+    w0 = _member_config(cfg, n, 7).wind
+    wU = _member_config(cfg, n, 7, {"U_ref": 1.0}).wind
+    wm = _member_config(cfg, n, 7, {"m": 1.0}).wind
+    wI = _member_config(cfg, n, 7, {"I": 1.0}).wind
+    assert wU.U_ref - w0.U_ref == pytest.approx(0.04 * cfg.wind.U_ref)
+    assert (wU.m, wU.I) == (w0.m, w0.I)
+    assert wm.m - w0.m == pytest.approx(0.03) and wm.U_ref == w0.U_ref
+    assert wI.I - w0.I == pytest.approx(0.05 * cfg.wind.I) and wI.U_ref == w0.U_ref

@@ -66,6 +66,9 @@ class SummarySource(Protocol):
     numbers). ``segment_of(key)`` gives the segment (tether length) a key belongs to. A
     source may also have ``summaries_many(requests)``, the ensembles of several
     ``(settings, seeds)`` at once (run side by side); without it they are asked in turn.
+    A source whose members draw their conditions may list in ``conditions`` the settings
+    that shift each condition by one sampling error (the directional test's nuisance
+    directions); without it the signatures are tested as they are.
     """
 
     def summaries(self, settings: Settings, seeds: Sequence[int]) -> list[pd.Series]: ...

@@ -222,6 +222,8 @@ class DiagnosisResult:
     #: signature, clear of the conditions' directions, explains of the recording),
     #: ``threshold`` and ``null_var`` (see :func:`_directional_test`)
     directional: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: the effect whose directional test alone made the verdict a mismatch, if any
+    found_by_direction: str | None = None
     heldout: dict[str, dict[float, tuple[float, float]]] = field(default_factory=dict)
     simulations: int = 0
 
@@ -459,14 +461,18 @@ def run_diagnosis(
     requests += [(c, sig_seeds) for c in conditions]
     # and more baseline members for the directional test's null (new seeds)
     extra_seeds = [cfg.seed0 + cfg.seeds + i for i in range(cfg.null_extra)]
-    sims += sum(len(w) for _, w in requests) + len(extra_seeds)
-    answers = _summaries_many(source, requests + [({}, extra_seeds)] * bool(extra_seeds))
+    extra = [({}, extra_seeds)] if extra_seeds else []
+    sims += sum(len(w) for _, w in requests + extra)
+    answers = _summaries_many(source, requests + extra)
     extra_z = [
         st.z_of(np.array([s.get(k, np.nan) for k in keys], dtype=float))
-        for s in (answers[-1] if extra_seeds else [])
+        for series in answers[len(requests) :]
+        for s in series
     ]
     nuisance_dirs = []
-    for i, ((settings, _), series) in enumerate(zip(requests, answers, strict=False)):
+    for i, ((settings, _), series) in enumerate(
+        zip(requests, answers[: len(requests)], strict=True)
+    ):
         pert = Ensemble.from_series(settings, series, keys)
         diff = np.nanmean(pert.values - base_sig.values, axis=0) / st.sigma  # z per step
         if i < len(specs):
@@ -519,13 +525,13 @@ def run_diagnosis(
     # most against its own null is the evidence, and only it is fitted first (another would
     # fit the flight's own sampling error, or the cross-talk of this one's signature)
     directional = (
-        [sig_effect]
+        sig_effect
         if not is_mismatch
         and sig_effect is not None
         and directional_tests[sig_effect]["value"] > directional_tests[sig_effect]["threshold"]
-        else []
+        else None
     )
-    is_mismatch = is_mismatch or bool(directional)
+    is_mismatch = is_mismatch or directional is not None
     result = DiagnosisResult(
         verdict="mismatch" if is_mismatch else "consistent",
         loss=loss0,
@@ -534,6 +540,7 @@ def run_diagnosis(
         z=dict(zip(keys, z0.tolist(), strict=True)),
         tests=tests,
         directional=directional_tests,
+        found_by_direction=directional,
         mismatches=mismatches,
         candidates=[],
         chosen=[],
@@ -610,7 +617,7 @@ def run_diagnosis(
         # fit the best few, and only those that explain a fair share of what the best does
         gain_best = current_loss - ranked[0][0] if ranked else 0.0
         if round_ == 0 and directional:  # the directional test's effect, however little
-            ranked = [t for t in ranked if t[1].id in directional]
+            ranked = [t for t in ranked if t[1].id == directional]
         else:
             ranked = [t for t in ranked if current_loss - t[0] >= cfg.min_relative_gain * gain_best]
         for _, spec in ranked[: cfg.max_candidates_fitted]:

@@ -79,6 +79,7 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
             "threshold": res.threshold,
             "null_losses": res.null_losses,
             "statistics": len(res.z),
+            "found_by_direction": res.found_by_direction,
             "tests": {
                 k: {q: (v if math.isfinite(v) else None) for q, v in t.items()}
                 for k, t in res.tests.items()
@@ -107,12 +108,11 @@ def _fmt_params(params: Mapping[str, float], unc: Mapping[str, float] | None = N
 
 
 def _directional(res: DiagnosisResult) -> str:
-    """The sentence for a mismatch the whole loss does not show but one signature does."""
-    fired = {e: t for e, t in res.directional.items() if t["value"] > t["threshold"]}
-    if res.loss > res.threshold or not fired:
+    """The sentence for a mismatch only one effect's directional test found."""
+    e = res.found_by_direction
+    if e is None:
         return ""
-    e = max(fired, key=lambda k: fired[k]["value"] / fired[k]["threshold"])
-    t = fired[e]
+    t = res.directional[e]
     return (
         f"The whole loss is within the simulated flights' scatter, but the statistics that "
         f"{e.replace('_', ' ')} moves have moved together, beyond what the flight's own "

@@ -127,7 +127,8 @@ class EngineConfig:
     square is at most c times F(1, n) (a ratio of chi-squares), and its quantile at
     ``effect_alpha`` over the effects is the threshold: about 16.5 c for 8 + 8 members at
     1 %, 26 c without the extra 8. A signature carried by one or two statistics has no
-    test of its own (see :func:`_directional_test`). (A threshold of 1.5 times the null
+    test of its own (see :func:`_directional_test`). The test is run, and its simulations
+    spent, only where the other three find no mismatch. (A threshold of 1.5 times the null
     members' largest would fire on a third of the flights the baseline explains over eleven
     effects: the largest of a few is a poor estimate of the tail.)
     """
@@ -220,7 +221,8 @@ class DiagnosisResult:
     z_after: dict[str, float] = field(default_factory=dict)
     #: per effect, the directional test against its own null: ``value`` (what its
     #: signature, clear of the conditions' directions, explains of the recording),
-    #: ``threshold`` and ``null_var`` (see :func:`_directional_test`)
+    #: ``threshold`` and ``null_var`` (see :func:`_directional_test`); empty where the other
+    #: tests found the mismatch, since it is run only where they find none
     directional: dict[str, dict[str, float]] = field(default_factory=dict)
     #: the effect whose directional test alone made the verdict a mismatch, if any
     found_by_direction: str | None = None
@@ -330,6 +332,46 @@ def _directional_test(
     lo, hi = box
     value = 0.0 if (lo >= 0 and p0 < 0) or (hi <= 0 and p0 > 0) else p0 * p0
     return {"value": value, "threshold": t * null_var, "null_var": null_var}
+
+
+def _directional_tests(
+    source: SummarySource,
+    st: _Stats,
+    keys: list[str],
+    base_sig: Ensemble,
+    sig_seeds: Sequence[int],
+    z0: np.ndarray,
+    null_z: list[np.ndarray],
+    signatures: Mapping[str, np.ndarray],
+    specs: Sequence[EffectSpec],
+    boxes: Mapping[str, tuple[float, float]],
+    cfg: EngineConfig,
+) -> tuple[dict[str, dict[str, float]], int]:
+    """Every effect's :func:`_directional_test`, and the simulations it took: the conditions'
+    directions (a source that draws conditions says how to shift them, with common random
+    numbers) and ``cfg.null_extra`` more baseline members for the null (new seeds)."""
+    conditions = [(c, sig_seeds) for c in getattr(source, "conditions", [])]
+    extra_seeds = [cfg.seed0 + cfg.seeds + i for i in range(cfg.null_extra)]
+    extra = [({}, extra_seeds)] if extra_seeds else []
+    answers = _summaries_many(source, conditions + extra)
+    nuisance = [
+        np.nanmean(Ensemble.from_series(c, series, keys).values - base_sig.values, axis=0)
+        / st.sigma
+        for (c, _), series in zip(conditions, answers[: len(conditions)], strict=True)
+    ]
+    null = list(null_z) + [
+        st.z_of(np.array([s.get(k, np.nan) for k in keys], dtype=float))
+        for series in answers[len(conditions) :]
+        for s in series
+    ]
+    t = float(f_dist.isf(cfg.effect_alpha / max(len(specs), 1), 1, len(null)))
+    tests = {
+        sp.id: _directional_test(
+            z0, null, signatures[sp.id], nuisance, boxes[sp.id], cfg.huber_c, t
+        )
+        for sp in specs
+    }
+    return tests, sum(len(w) for _, w in conditions + extra)
 
 
 def _parse_key(key: str) -> tuple[float, str, str, tuple[float, float] | None]:
@@ -455,83 +497,52 @@ def run_diagnosis(
     signatures: dict[str, np.ndarray] = {}
     say(f"signatures of {len(specs)} effects", 0.05)
     requests = [({sp.id: sp.params(sp.step, spec_base(sp))}, sig_seeds) for sp in specs]
-    # and the directions the members' own conditions scatter them in (a source that draws
-    # conditions says how to shift them)
-    conditions = list(getattr(source, "conditions", []))
-    requests += [(c, sig_seeds) for c in conditions]
-    # and more baseline members for the directional test's null (new seeds)
-    extra_seeds = [cfg.seed0 + cfg.seeds + i for i in range(cfg.null_extra)]
-    extra = [({}, extra_seeds)] if extra_seeds else []
-    sims += sum(len(w) for _, w in requests + extra)
-    answers = _summaries_many(source, requests + extra)
-    extra_z = [
-        st.z_of(np.array([s.get(k, np.nan) for k in keys], dtype=float))
-        for series in answers[len(requests) :]
-        for s in series
-    ]
-    nuisance_dirs = []
-    for i, ((settings, _), series) in enumerate(
-        zip(requests, answers[: len(requests)], strict=True)
+    sims += sum(len(w) for _, w in requests)
+    for spec, (settings, _), series in zip(
+        specs, requests, _summaries_many(source, requests), strict=True
     ):
         pert = Ensemble.from_series(settings, series, keys)
-        diff = np.nanmean(pert.values - base_sig.values, axis=0) / st.sigma  # z per step
-        if i < len(specs):
-            signatures[specs[i].id] = diff
-        else:
-            nuisance_dirs.append(diff)
+        diff = np.nanmean(pert.values - base_sig.values, axis=0)
+        signatures[spec.id] = diff / st.sigma  # z per step
     # the directional test: an effect moves many statistics a little, coherently, which the
     # whole loss barely sees; the loss its signature explains is judged against the most
-    # the same signature explains of a null member (see EngineConfig)
+    # any signature explains of a null member
     explained0 = _explained(z0, signatures, specs, cfg.huber_c, boxes)
     null_explained = [
         max(_explained(zj, signatures, specs, cfg.huber_c, boxes).values()) for zj in null_z
     ]
-    # the further-effect rule keeps the stricter threshold of any signature
+    sig0 = max(explained0.values()) if explained0 else 0.0
     sig_threshold = cfg.signature_factor * max(null_explained)
-    directional_null = null_z + extra_z
-    t_effect = float(f_dist.isf(cfg.effect_alpha / max(len(specs), 1), 1, len(directional_null)))
-    directional_tests = {
-        sp.id: _directional_test(
-            z0,
-            directional_null,
-            signatures[sp.id],
-            nuisance_dirs,
-            boxes[sp.id],
-            cfg.huber_c,
-            t_effect,
-        )
-        for sp in specs
-    }
-    sig_effect = max(
-        directional_tests,
-        key=lambda e: directional_tests[e]["value"] / directional_tests[e]["threshold"],
-        default=None,
-    )
     tests = {
         "loss": {"value": loss0, "threshold": threshold},
         "top": {"value": top0, "threshold": top_threshold},
-        "signature": {"value": max(explained0.values(), default=0.0), "threshold": sig_threshold},
-        # the effect whose signature stands out most against its own null
-        "effect_signature": (
-            dict(directional_tests[sig_effect]) if sig_effect else {"value": 0.0, "threshold": 0.0}
-        ),
+        "signature": {"value": sig0, "threshold": sig_threshold},
     }
     # the loss and top tests also need a few statistics far out (one that jumps is not a
     # mismatch); the directional test needs many that move together, as a signature says
     is_mismatch = (
         (loss0 > threshold or top0 > top_threshold) and int(flagged.sum()) >= cfg.min_flagged
-    ) or tests["signature"]["value"] > sig_threshold
-    # a mismatch only the directional test of one effect shows: the effect that stands out
-    # most against its own null is the evidence, and only it is fitted first (another would
-    # fit the flight's own sampling error, or the cross-talk of this one's signature)
-    directional = (
-        sig_effect
-        if not is_mismatch
-        and sig_effect is not None
-        and directional_tests[sig_effect]["value"] > directional_tests[sig_effect]["threshold"]
-        else None
-    )
-    is_mismatch = is_mismatch or directional is not None
+    ) or sig0 > sig_threshold
+    # where none of those finds a mismatch, the directional test effect by effect (see
+    # EngineConfig; its simulations are spent only here): the effect that stands out most
+    # against its own null is the evidence, and only it is fitted first (another would fit
+    # the flight's own sampling error, or the cross-talk of this one's signature)
+    directional_tests: dict[str, dict[str, float]] = {}
+    directional = None
+    if not is_mismatch:
+        directional_tests, n_sims = _directional_tests(
+            source, st, keys, base_sig, sig_seeds, z0, null_z, signatures, specs, boxes, cfg
+        )
+        sims += n_sims
+        e = max(
+            directional_tests,
+            key=lambda k: directional_tests[k]["value"] / directional_tests[k]["threshold"],
+            default=None,
+        )
+        if e is not None:
+            tests["effect_signature"] = dict(directional_tests[e])
+            if directional_tests[e]["value"] > directional_tests[e]["threshold"]:
+                directional, is_mismatch = e, True
     result = DiagnosisResult(
         verdict="mismatch" if is_mismatch else "consistent",
         loss=loss0,

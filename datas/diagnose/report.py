@@ -38,6 +38,7 @@ _STAT_WORDS = {
     "lag_diff_s": "lag",
     "phase_delay_s": "cross-spectral delay",
     "kurtosis": "kurtosis",
+    "offset_t2_cbrt": "mean direction's offset from the flight's (cube root of mean t^2)",
 }
 
 

@@ -4,7 +4,8 @@ Recordings are stochastic (turbulence only partly measured), so recording and si
 are compared through statistics that ignore phase: log band powers of x, y, z (CG in the
 segment's wind frame) and tension, means, coherences and lags between tension and the
 geometry, kurtosis, the direction vanes' spread, and how the vanes' and the aerostat's
-slow swings agree (a wandering direction moves them all). Every statistic is transformed to
+slow swings agree, and how far apart the segments' mean directions are (a wandering
+direction moves them all). Every statistic is transformed to
 be roughly Gaussian across realisations (log powers, Fisher-z coherences and
 correlations), so that an ensemble's mean and spread describe it.
 
@@ -372,6 +373,63 @@ def _block_corr_z(a: NDArray[np.float64], b: NDArray[np.float64]) -> float | Non
     return float(np.arctanh(r))
 
 
+def _direction_offsets_t(
+    series: list, segs: list[Segment], block_s: float | None = None
+) -> dict[float, float]:
+    """How far each segment's mean direction strays from the flight's, against the vanes'
+    own sampling errors: per segment, the cube root of the mean square of t-ratios over
+    its blocks of about ``block_s`` (None: one block, the segment: (t^2)^(1/3)).
+
+    The vanes' block means form a two-way layout (vane x block, deg). Its residual (what
+    neither a vane's own bias nor the block's common offset explains) is each vane's own
+    sampling error, so each block's offset from the flight's mean over its standard error
+    (a t-ratio) does not depend on how large those errors are: not on how the turbulence
+    was made, nor on the blocks' length, and a vane set a few degrees off does not count.
+    Empty for fewer than two vanes seen in every block, or two blocks.
+
+    Whole segments: over 12 simulated 3 x 5 min flights with a meander of the blind
+    harness's sizes, the second largest of the three reads a median 8 null sd's high
+    (36 segments without one: at most 2.1), against 4.4 with 100 s blocks, whose residual
+    has 16 degrees of freedom against 4 but whose means carry more turbulence."""
+    edges = []
+    for seg in segs:
+        dur = seg.end_s - seg.start_s
+        n = 1 if block_s is None else max(1, int(dur // block_s))
+        edges.append(np.linspace(seg.start_s, seg.end_s, n + 1))
+    rows = []
+    for s in series:
+        row = []
+        for e in edges:
+            for a, b in zip(e[:-1], e[1:], strict=True):
+                m = (s.t_dir_s >= a) & (s.t_dir_s < b)
+                if m.sum() < 20:
+                    break
+                row.append(circular_mean_deg(s.direction_deg[m]))
+            else:
+                continue
+            break
+        else:
+            rows.append(row)
+    n_blocks = sum(len(e) - 1 for e in edges)
+    if len(rows) < 2 or n_blocks < 2:
+        return {}
+    x = np.array(rows)
+    x = (x - circular_mean_deg(x.ravel()) + 180.0) % 360.0 - 180.0
+    V, J = x.shape
+    block_mean = x.mean(axis=0)
+    resid = x - block_mean[None, :] - x.mean(axis=1)[:, None] + x.mean()
+    ms_resid = float(np.sum(resid**2)) / ((V - 1) * (J - 1))
+    if not ms_resid > 0.0:
+        return {}
+    t = (block_mean - block_mean.mean()) / math.sqrt(ms_resid / V)
+    out, k = {}, 0
+    for seg, e in zip(segs, edges, strict=True):
+        n = len(e) - 1
+        out[seg.length_m] = float(np.mean(t[k : k + n] ** 2) ** (1.0 / 3.0))
+        k += n
+    return out
+
+
 def flight_summaries(flight: Flight, cfg: SummaryConfig | None = None) -> pd.DataFrame:
     """Summary statistics of every segment of ``flight`` (one row per statistic)."""
     cfg = cfg or SummaryConfig()
@@ -380,6 +438,7 @@ def flight_summaries(flight: Flight, cfg: SummaryConfig | None = None) -> pd.Dat
     series = wind_series(flight)
     fw = wind_stats(series) if series else None
     rows: list[dict] = []
+    offsets = _direction_offsets_t(series, segs)
     for seg in segs:
         sw = wind_stats(series, seg.start_s, seg.end_s) if series else None
         if sw is not None and sw.direction_deg is not None:
@@ -392,6 +451,23 @@ def flight_summaries(flight: Flight, cfg: SummaryConfig | None = None) -> pd.Dat
                 np.degrees(np.arctan2(-np.mean(tr.east_m), -np.mean(tr.north_m))) % 360
             )
         rows.extend(segment_summaries(flight, seg, direction, cfg))
+        if seg.length_m in offsets:
+            # the baseline's mean direction is one for the whole flight, so the vanes'
+            # segment means differ from the flight's only by the vanes' own sampling
+            # errors; a wandering direction moves them together (by several degrees
+            # where its time scale is a minute or more). (t^2)^(1/3): nearer Gaussian,
+            # as Wilson-Hilferty's cube root of a chi-square
+            rows.append(
+                {
+                    "segment_m": seg.length_m,
+                    "channel": "vanes",
+                    "statistic": "offset_t2_cbrt",
+                    "band_lo": None,
+                    "band_hi": None,
+                    "value": offsets[seg.length_m],
+                    "key": summary_key(seg.length_m, "vanes", "offset_t2_cbrt", None),
+                }
+            )
     return pd.DataFrame(
         rows, columns=["segment_m", "channel", "statistic", "band_lo", "band_hi", "value", "key"]
     )

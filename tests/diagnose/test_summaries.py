@@ -1,11 +1,19 @@
-"""The diagnosis's summary statistics: the slow-swing correlations that show a meander."""
+"""The diagnosis's summary statistics: the slow-swing correlations and the segments' mean
+directions that show a meander."""
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from datas.diagnose.summaries import _block_corr_z, _block_means, flight_summaries
+from datas.diagnose.summaries import (
+    _block_corr_z,
+    _block_means,
+    _direction_offsets_t,
+    flight_summaries,
+)
 from datas.sim.config import SimConfig
 from datas.sim.effect_names import effects_from_page_params
 from datas.sim.output import FlightSpec, flight_in_memory, simulate_flight
@@ -54,6 +62,78 @@ def test_a_meander_makes_the_vanes_and_the_aerostat_swing_together(meander_pair)
         assert abs(base[key]) < 0.6, key
         assert meander[key] > 0.7, key
         assert meander[key] > base[key] + 0.5, key
+
+
+def _vanes(table: np.ndarray, per_segment: int, block_s: float = 50.0) -> tuple[list, list]:
+    """Vanes reading ``table[vane, block]`` deg throughout each block of ``block_s``, and
+    segments of ``per_segment`` blocks each."""
+    t = np.arange(table.shape[1] * block_s)
+    k = (t // block_s).astype(int)
+    vanes = [SimpleNamespace(t_dir_s=t, direction_deg=row[k] % 360.0) for row in table]
+    seg_s = per_segment * block_s
+    segs = [
+        SimpleNamespace(start_s=j * seg_s, end_s=(j + 1) * seg_s, length_m=15.0 * (j + 1))
+        for j in range(table.shape[1] // per_segment)
+    ]
+    return vanes, segs
+
+
+def _by_hand(x: np.ndarray, per_segment: int) -> np.ndarray:
+    """The two-way layout's t-ratios (vane x block), cube root of their mean square."""
+    V, J = x.shape
+    resid = x - x.mean(0) - x.mean(1)[:, None] + x.mean()
+    se = np.sqrt(np.sum(resid**2) / ((V - 1) * (J - 1)) / V)
+    t = (x.mean(0) - x.mean()) / se
+    return np.mean(t.reshape(-1, per_segment) ** 2, axis=1) ** (1.0 / 3.0)
+
+
+def test_direction_offsets_are_t_ratios_free_of_the_vanes_bias_and_error_size():
+    rng = np.random.default_rng(8)
+    offset = np.repeat([-3.0, 0.5, 2.5], 2)  # three segments' common direction, about north
+    x = offset[None, :] + 0.4 * rng.standard_normal((3, 6))  # 3 vanes' own errors
+    vanes, segs = _vanes(359.0 + x, per_segment=2)
+    t = _direction_offsets_t(vanes, segs, block_s=50.0)
+    assert list(t) == [15.0, 30.0, 45.0]
+    np.testing.assert_allclose(list(t.values()), _by_hand(x, 2), rtol=1e-9)  # across north
+    assert t[15.0] > 5.0 ** (2 / 3)  # a 3 deg swing against errors of a few tenths
+    # a vane set 6 deg off reads the same; so does a flight whose errors are all twice
+    biased = _direction_offsets_t(*_vanes(359.0 + x + [[6.0], [0.0], [0.0]], 2), 50.0)
+    np.testing.assert_allclose(list(biased.values()), list(t.values()), rtol=1e-9)
+    doubled = _direction_offsets_t(*_vanes(359.0 + 2.0 * x, 2), 50.0)
+    np.testing.assert_allclose(list(doubled.values()), list(t.values()), rtol=1e-9)
+    # blocks as long as the segments (the default): one t-ratio per segment
+    whole = _direction_offsets_t(vanes, segs)
+    np.testing.assert_allclose(
+        list(whole.values()), _by_hand(x.reshape(3, 3, 2).mean(axis=2), 1), rtol=1e-9
+    )
+    assert _direction_offsets_t(vanes[:1], segs) == {}  # one vane: no error to compare with
+    assert _direction_offsets_t(vanes, segs[:1]) == {}  # one block
+
+
+@pytest.fixture(scope="module")
+def meander_flights():
+    """Three 2-minute segments, the same seed without and with a wandering direction."""
+    spec = FlightSpec(segment_s=120.0, truth_rate_hz=0.0)
+    out = {}
+    for name, settings in (
+        ("base", {}),
+        ("meander", {"wind_direction_meander": {"sigma_theta": 12.0, "tau": 150.0}}),
+    ):
+        cfg = SimConfig(effects=effects_from_page_params(settings))
+        df = flight_summaries(flight_in_memory(simulate_flight(cfg, spec, 4), truth=False))
+        out[name] = df[df["statistic"] == "offset_t2_cbrt"]["value"].to_numpy() ** 1.5
+    return out
+
+
+def test_a_meander_moves_the_segments_mean_directions_apart(meander_flights):
+    # the baseline's direction is one for the flight: its segments' vane means differ by
+    # the vanes' own sampling errors (|t| under about 3 over 25 blind flights of 3 x 5 min);
+    # a wander of 12 deg with a time scale near the segments' moves them apart together
+    base, meander = meander_flights["base"], meander_flights["meander"]
+    assert len(base) == len(meander) == 3
+    assert np.max(base) < 3.0
+    assert np.max(meander) > 4.5
+    assert np.max(meander) > 2.0 * np.max(base)
 
 
 def test_coherences_do_not_depend_on_when_the_load_cell_samples():

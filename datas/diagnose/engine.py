@@ -126,8 +126,9 @@ class EngineConfig:
     members (new seeds) against the whole ensemble, as the recording is. With n of them the
     square is at most c times F(1, n) (a ratio of chi-squares), and its quantile at
     ``effect_alpha`` over the effects is the threshold: about 16.5 c for 8 + 8 members at
-    1 %, 26 c without the extra 8. A signature carried by one or two statistics has no
-    test of its own (see :func:`_directional_test`). The test is run, and its simulations
+    1 %, 26 c without the extra 8, with c at least 1 (the variance of one z-score). A
+    signature carried by one statistic has no test of its own (see
+    :func:`_directional_test`). The test is run, and its simulations
     spent, only where the other three find no mismatch. (A threshold of 1.5 times the null
     members' largest would fire on a third of the flights the baseline explains over eleven
     effects: the largest of a few is a poor estimate of the tail.)
@@ -299,14 +300,22 @@ def _directional_test(
     box: tuple[float, float],
     c: float,
     t: float,
-    min_spread: float = 4.0,
+    min_spread: float = 2.0,
+    var_floor: float = 1.0,
 ) -> dict[str, float]:
     """One effect's directional test: the square of the (capped) z-scores' projection on
     its signature made orthogonal to the conditions' directions ``nuisance`` (only the
     signs ``box`` allows count), against ``t`` times the variance of the same projection
-    over the null members (``null_var``). A signature the conditions all but span, or one
-    spread over fewer than ``min_spread`` statistics (its participation ratio), has no test
-    of its own (threshold infinite)."""
+    over the null members (``null_var``), taken as at least ``var_floor``. A signature the
+    conditions all but span, or one carried by a single statistic (a participation ratio
+    under ``min_spread``), has no test of its own (threshold infinite).
+
+    The floor: each z-score has unit variance against the ensemble by construction, so the
+    projection on a unit direction has about that where the statistics are independent. A
+    few null members can read far less where the direction rests on a few statistics with
+    rare large jumps (a lag that finds a side peak), and the threshold would then fall to
+    what one such jump, even capped, exceeds: with it, a direction needs two or more
+    statistics at their caps together."""
     m = np.isfinite(s)
     for v in nuisance:
         m &= np.isfinite(v)
@@ -315,9 +324,9 @@ def _directional_test(
         N = np.vstack([v[m] for v in nuisance]).T
         sm = sm - N @ np.linalg.lstsq(N, sm, rcond=None)[0]
     norm = float(np.dot(sm, sm))
-    # a signature of one or two statistics (the tether's stiffness moves one lag by a
-    # sample) is a test of those statistics, for the top test to judge: the projection
-    # inherits their tails, and the effects are too few to correct for the ~500 of them
+    # a signature of one statistic (the tether's stiffness moves one lag by a sample) is a
+    # test of that statistic, for the top test to judge: the projection inherits its tails,
+    # and the effects are too few to correct for the ~500 of them
     spread = norm**2 / float(np.sum(sm**4)) if norm > 0.0 else 0.0
     if norm == 0.0 or norm <= 0.05 * float(np.dot(s[m], s[m])) or spread < min_spread:
         return {"value": 0.0, "threshold": math.inf, "null_var": math.nan}
@@ -331,7 +340,7 @@ def _directional_test(
     p0 = proj(z0)
     lo, hi = box
     value = 0.0 if (lo >= 0 and p0 < 0) or (hi <= 0 and p0 > 0) else p0 * p0
-    return {"value": value, "threshold": t * null_var, "null_var": null_var}
+    return {"value": value, "threshold": t * max(null_var, var_floor), "null_var": null_var}
 
 
 def _directional_tests(

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,7 @@ from scipy import signal, stats
 from datas.flight import Flight, gpst_seconds
 from datas.postproc.positions import aerostat_track, wind_frame
 from datas.postproc.segments import Segment, flight_segments
-from datas.postproc.wind import circular_mean_deg, wind_series, wind_stats
+from datas.postproc.wind import WindSeries, circular_mean_deg, wind_series, wind_stats
 
 __all__ = [
     "SummaryConfig",
@@ -373,8 +374,21 @@ def _block_corr_z(a: NDArray[np.float64], b: NDArray[np.float64]) -> float | Non
     return float(np.arctanh(r))
 
 
+def _block_directions(s: WindSeries, edges: Sequence[NDArray[np.float64]]) -> list[float] | None:
+    """A vane's circular mean direction over each block between ``edges`` (one array of
+    edges a segment), deg; None if any block has fewer than 20 readings."""
+    out = []
+    for e in edges:
+        for a, b in zip(e[:-1], e[1:], strict=True):
+            m = (s.t_dir_s >= a) & (s.t_dir_s < b)
+            if m.sum() < 20:
+                return None
+            out.append(circular_mean_deg(s.direction_deg[m]))
+    return out
+
+
 def _direction_offsets_t(
-    series: list, segs: list[Segment], block_s: float | None = None
+    series: Sequence[WindSeries], segs: Sequence[Segment], block_s: float | None = None
 ) -> dict[float, float]:
     """How far each segment's mean direction strays from the flight's, against the vanes'
     own sampling errors: per segment, the cube root of the mean square of t-ratios over
@@ -396,20 +410,7 @@ def _direction_offsets_t(
         dur = seg.end_s - seg.start_s
         n = 1 if block_s is None else max(1, int(dur // block_s))
         edges.append(np.linspace(seg.start_s, seg.end_s, n + 1))
-    rows = []
-    for s in series:
-        row = []
-        for e in edges:
-            for a, b in zip(e[:-1], e[1:], strict=True):
-                m = (s.t_dir_s >= a) & (s.t_dir_s < b)
-                if m.sum() < 20:
-                    break
-                row.append(circular_mean_deg(s.direction_deg[m]))
-            else:
-                continue
-            break
-        else:
-            rows.append(row)
+    rows = [r for r in (_block_directions(s, edges) for s in series) if r is not None]
     n_blocks = sum(len(e) - 1 for e in edges)
     if len(rows) < 2 or n_blocks < 2:
         return {}

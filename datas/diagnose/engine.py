@@ -129,7 +129,8 @@ class EngineConfig:
     1 %, 26 c without the extra 8, with c at least 1 (the variance of one z-score). A
     signature carried by one statistic has no test of its own (see
     :func:`_directional_test`). The test is run, and its simulations
-    spent, only where the other three find no mismatch. (A threshold of 1.5 times the null
+    spent, only where the other three find no mismatch. ``effect_alpha`` over the effects
+    is also the level of an exact test of the recording alone (see :func:`run_diagnosis`). (A threshold of 1.5 times the null
     members' largest would fire on a third of the flights the baseline explains over eleven
     effects: the largest of a few is a poor estimate of the tail.)
     """
@@ -227,6 +228,10 @@ class DiagnosisResult:
     directional: dict[str, dict[str, float]] = field(default_factory=dict)
     #: the effect whose directional test alone made the verdict a mismatch, if any
     found_by_direction: str | None = None
+    #: per effect, the p-value of an exact test of the recording alone (see
+    #: :func:`run_diagnosis`), and the effect whose test alone made the verdict a mismatch
+    exact: dict[str, float] = field(default_factory=dict)
+    found_by_exact: str | None = None
     heldout: dict[str, dict[float, tuple[float, float]]] = field(default_factory=dict)
     simulations: int = 0
 
@@ -443,11 +448,16 @@ def run_diagnosis(
     cfg: EngineConfig | None = None,
     progress: Callable[[str, float], None] | None = None,
     baselines: Mapping[str, float] | None = None,
+    exact: Mapping[str, float] | None = None,
 ) -> DiagnosisResult:
     """Diagnose ``recorded`` summaries against the baseline ``source``.
 
     ``baselines`` overrides an effect's baseline value where the flight sets it (the
-    configured shear exponent is the baseline of ``wind_shear``).
+    configured shear exponent is the baseline of ``wind_shear``). ``exact`` gives, per
+    effect, the p-value of a test of the recording alone whose null distribution is known
+    without an ensemble (the segments' mean directions against the vanes' own errors, for
+    a wandering direction): where no other test finds a mismatch, one below
+    ``effect_alpha`` over the effects is one, and that effect is fitted first.
     """
     cfg = cfg or EngineConfig()
     say = progress or (lambda msg, frac: None)
@@ -552,6 +562,15 @@ def run_diagnosis(
             tests["effect_signature"] = dict(directional_tests[e])
             if directional_tests[e]["value"] > directional_tests[e]["threshold"]:
                 directional, is_mismatch = e, True
+    # an exact test of the recording alone, at the same family-wise level (as -log10 p)
+    found_exact = None
+    known = [(e, p) for e, p in (exact or {}).items() if any(sp.id == e for sp in specs)]
+    if known:
+        e, p = min(known, key=lambda kv: kv[1])
+        alpha = cfg.effect_alpha / max(len(specs), 1)
+        tests["exact"] = {"value": -math.log10(max(p, 1e-300)), "threshold": -math.log10(alpha)}
+        if not is_mismatch and p < alpha:
+            found_exact, is_mismatch = e, True
     result = DiagnosisResult(
         verdict="mismatch" if is_mismatch else "consistent",
         loss=loss0,
@@ -561,6 +580,8 @@ def run_diagnosis(
         tests=tests,
         directional=directional_tests,
         found_by_direction=directional,
+        exact=dict(exact or {}),
+        found_by_exact=found_exact,
         mismatches=mismatches,
         candidates=[],
         chosen=[],
@@ -636,8 +657,9 @@ def run_diagnosis(
         ranked.sort(key=lambda t: t[0])
         # fit the best few, and only those that explain a fair share of what the best does
         gain_best = current_loss - ranked[0][0] if ranked else 0.0
-        if round_ == 0 and directional:  # the directional test's effect, however little
-            ranked = [t for t in ranked if t[1].id == directional]
+        first = directional or found_exact
+        if round_ == 0 and first:  # the effect a test of its own found, however little
+            ranked = [t for t in ranked if t[1].id == first]
         else:
             ranked = [t for t in ranked if current_loss - t[0] >= cfg.min_relative_gain * gain_best]
         for _, spec in ranked[: cfg.max_candidates_fitted]:

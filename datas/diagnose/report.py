@@ -81,6 +81,9 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
             "null_losses": res.null_losses,
             "statistics": len(res.z),
             "found_by_direction": res.found_by_direction,
+            "found_by_exact": res.found_by_exact,
+            # per effect, the p-value of an exact test of the recording alone
+            "exact": dict(res.exact),
             "tests": {
                 k: {q: (v if math.isfinite(v) else None) for q, v in t.items()}
                 for k, t in res.tests.items()
@@ -109,7 +112,16 @@ def _fmt_params(params: Mapping[str, float], unc: Mapping[str, float] | None = N
 
 
 def _directional(res: DiagnosisResult) -> str:
-    """The sentence for a mismatch only one effect's directional test found."""
+    """The sentence for a mismatch only one effect's own test found."""
+    if res.found_by_exact is not None:
+        p = res.exact[res.found_by_exact]
+        alpha = 10.0 ** -res.tests["exact"]["threshold"]
+        return (
+            f"The whole loss is within the simulated flights' scatter, but the segments' "
+            f"mean wind directions differ by more than the vanes' own disagreement allows "
+            f"for one direction held through the flight (F test on the vanes, p = {p:.1g} "
+            f"against {alpha:.1g}): {res.found_by_exact.replace('_', ' ')}."
+        )
     e = res.found_by_direction
     if e is None:
         return ""

@@ -26,9 +26,9 @@ from datas.diagnose.simsource import (
     configure_from_recording,
     member_flight,
 )
-from datas.diagnose.summaries import SummaryConfig, flight_summaries
+from datas.diagnose.summaries import SummaryConfig, direction_offsets_test, flight_summaries
 from datas.errors import ConfigError
-from datas.flight import read_flight
+from datas.flight import Flight, read_flight
 from datas.postproc import analyze
 from datas.postproc.analysis import analyze_flight
 from datas.sim.config import SimConfig, WindParams
@@ -113,9 +113,16 @@ def _member_progress(
     return say, tick
 
 
-def _recorded_summaries(path: Path) -> pd.Series:
-    s = flight_summaries(read_flight(path), SummaryConfig())
+def _recorded_summaries(path: Path | Flight) -> pd.Series:
+    flight = path if isinstance(path, Flight) else read_flight(path)
+    s = flight_summaries(flight, SummaryConfig())
     return pd.Series(s["value"].to_numpy(), index=s["key"].to_numpy())
+
+
+def _exact_tests(flight: Flight) -> dict[str, float]:
+    """The p-values of the tests of the recording alone, by the effect each speaks for."""
+    t = direction_offsets_test(flight)
+    return {} if t is None else {"wind_direction_meander": t.p}
 
 
 def diagnose_flight(
@@ -129,13 +136,19 @@ def diagnose_flight(
     p = Path(path)
     a = analyze(p)
     cfg, spec, nuisance = configure_from_recording(a)
-    recorded = _recorded_summaries(p)
+    flight = read_flight(p)
+    recorded = _recorded_summaries(flight)
     say, tick = _member_progress(progress)
     with SimSummarySource(
         cfg, spec, nuisance, workers=opt.workers, cluster=opt.cluster, on_member=tick
     ) as source:
         res = run_diagnosis(
-            recorded, source, opt.engine(), say, baselines={"wind_shear": cfg.wind.m}
+            recorded,
+            source,
+            opt.engine(),
+            say,
+            baselines={"wind_shear": cfg.wind.m},
+            exact=_exact_tests(flight),
         )
     context = {
         "flight": str(p),

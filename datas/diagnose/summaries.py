@@ -36,6 +36,8 @@ __all__ = [
     "COHERENCE_BANDS_HZ",
     "segment_summaries",
     "flight_summaries",
+    "DirectionOffsetsTest",
+    "direction_offsets_test",
     "summary_key",
 ]
 
@@ -405,6 +407,21 @@ def _direction_offsets_t(
     harness's sizes, the second largest of the three reads a median 8 null sd's high
     (36 segments without one: at most 2.1), against 4.4 with 100 s blocks, whose residual
     has 16 degrees of freedom against 4 but whose means carry more turbulence."""
+    layout = _offset_t_ratios(series, segs, block_s)
+    if layout is None:
+        return {}
+    t, per_segment, _ = layout
+    out, k = {}, 0
+    for seg, n in zip(segs, per_segment, strict=True):
+        out[seg.length_m] = float(np.mean(t[k : k + n] ** 2) ** (1.0 / 3.0))
+        k += n
+    return out
+
+
+def _offset_t_ratios(
+    series: Sequence[WindSeries], segs: Sequence[Segment], block_s: float | None
+) -> tuple[NDArray[np.float64], list[int], int] | None:
+    """The two-way layout's t-ratios, one a block; the blocks of each segment; the vanes."""
     edges = []
     for seg in segs:
         dur = seg.end_s - seg.start_s
@@ -413,7 +430,7 @@ def _direction_offsets_t(
     rows = [r for r in (_block_directions(s, edges) for s in series) if r is not None]
     n_blocks = sum(len(e) - 1 for e in edges)
     if len(rows) < 2 or n_blocks < 2:
-        return {}
+        return None
     x = np.array(rows)
     x = (x - circular_mean_deg(x.ravel()) + 180.0) % 360.0 - 180.0
     V, J = x.shape
@@ -421,14 +438,36 @@ def _direction_offsets_t(
     resid = x - block_mean[None, :] - x.mean(axis=1)[:, None] + x.mean()
     ms_resid = float(np.sum(resid**2)) / ((V - 1) * (J - 1))
     if not ms_resid > 0.0:
-        return {}
+        return None
     t = (block_mean - block_mean.mean()) / math.sqrt(ms_resid / V)
-    out, k = {}, 0
-    for seg, e in zip(segs, edges, strict=True):
-        n = len(e) - 1
-        out[seg.length_m] = float(np.mean(t[k : k + n] ** 2) ** (1.0 / 3.0))
-        k += n
-    return out
+    return t, [len(e) - 1 for e in edges], V
+
+
+@dataclass(frozen=True)
+class DirectionOffsetsTest:
+    """Whether one mean direction holds for the whole flight, judged by the vanes alone:
+    the two-way layout's F for the segments (vane x segment means), ``F`` on ``dof``
+    degrees of freedom, and its p-value. Under a constant mean direction it is F(S - 1,
+    (V - 1)(S - 1)) distributed however large the vanes' errors are (each height's
+    turbulence its own, so the residual is theirs and nothing else), which no ensemble
+    has to estimate."""
+
+    F: float
+    dof: tuple[int, int]
+    p: float
+
+
+def direction_offsets_test(flight: Flight) -> DirectionOffsetsTest | None:
+    """The flight's :class:`DirectionOffsetsTest` (None without two vanes and segments)."""
+    segs = flight_segments(flight, aerostat_track(flight))
+    layout = _offset_t_ratios(wind_series(flight), segs, None)
+    if layout is None:
+        return None
+    t, _, V = layout
+    S = len(t)
+    F = float(np.sum(t**2)) / (S - 1)  # sum of t^2 = SS_segments / MS_residual
+    dof = (S - 1, (V - 1) * (S - 1))
+    return DirectionOffsetsTest(F=F, dof=dof, p=float(stats.f.sf(F, *dof)))
 
 
 def flight_summaries(flight: Flight, cfg: SummaryConfig | None = None) -> pd.DataFrame:

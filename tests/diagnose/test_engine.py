@@ -295,3 +295,34 @@ def test_a_signature_no_condition_shares_is_judged_against_its_own_null():
     assert named >= 10
     assert wrong == []
     assert said >= 3
+
+
+def test_an_exact_test_of_the_recording_alone_decides_where_the_others_find_nothing():
+    """The vanes' F test for a wandering direction needs no ensemble: below the family-wise
+    level it makes a mismatch the others miss, and its effect is fitted first (and kept
+    where it predicts the segments left out); above it, or for an effect the diagnosis
+    does not consider, nothing changes."""
+    toy = ToyWithStrongConditions()
+    spec = EFFECTS["wind_direction_meander"]
+    alpha = CFG.effect_alpha / len(CFG.effects)
+    missed, named, wrong = 0, 0, []
+    for seed in range(200, 215):
+        rec = _recording(toy, {spec.id: spec.params(0.3 * spec.step)}, seed)
+        if run_diagnosis(rec, toy, CFG).verdict != "consistent":
+            continue  # too small for the ensemble's tests, mostly
+        missed += 1
+        res = run_diagnosis(rec, toy, CFG, exact={spec.id: 0.2 * alpha})
+        assert res.verdict == "mismatch" and res.found_by_exact == spec.id
+        assert res.found_by_direction is None
+        assert res.tests["exact"]["value"] > res.tests["exact"]["threshold"]
+        chosen = [c.effect for c in res.chosen]
+        named += chosen == [spec.id]
+        wrong += [e for e in chosen if e != spec.id]
+        if chosen:
+            assert "vanes' own disagreement" in explanation(res)
+        for exact in ({spec.id: 5.0 * alpha}, {"not_an_effect": 1e-9}):
+            again = run_diagnosis(rec, toy, CFG, exact=exact)
+            assert again.verdict == "consistent" and again.found_by_exact is None
+    assert missed >= 10
+    assert named >= 5
+    assert wrong == []

@@ -12,6 +12,7 @@ from datas.diagnose.summaries import (
     _block_corr_z,
     _block_means,
     _direction_offsets_t,
+    direction_offsets_test,
     flight_summaries,
 )
 from datas.sim.config import SimConfig
@@ -120,8 +121,10 @@ def meander_flights():
         ("meander", {"wind_direction_meander": {"sigma_theta": 12.0, "tau": 150.0}}),
     ):
         cfg = SimConfig(effects=effects_from_page_params(settings))
-        df = flight_summaries(flight_in_memory(simulate_flight(cfg, spec, 4), truth=False))
+        flight = flight_in_memory(simulate_flight(cfg, spec, 4), truth=False)
+        df = flight_summaries(flight)
         out[name] = df[df["statistic"] == "offset_t2_cbrt"]["value"].to_numpy() ** 1.5
+        out[name + " test"] = direction_offsets_test(flight)
     return out
 
 
@@ -134,6 +137,18 @@ def test_a_meander_moves_the_segments_mean_directions_apart(meander_flights):
     assert np.max(base) < 3.0
     assert np.max(meander) > 4.5
     assert np.max(meander) > 2.0 * np.max(base)
+
+
+def test_the_vanes_exact_test_is_the_segments_f_and_finds_the_meander(meander_flights):
+    from scipy import stats
+
+    for name in ("base", "meander"):
+        t, test = meander_flights[name], meander_flights[name + " test"]
+        assert test.dof == (2, 4)  # 3 segments, 3 vanes
+        assert test.F == pytest.approx(np.sum(t**2) / 2, rel=1e-9)  # the summaries' t-ratios
+        assert test.p == pytest.approx(stats.f.sf(test.F, 2, 4), rel=1e-9)
+    assert meander_flights["base test"].p > 0.05
+    assert meander_flights["meander test"].p < 0.01
 
 
 def test_coherences_do_not_depend_on_when_the_load_cell_samples():

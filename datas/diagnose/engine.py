@@ -128,11 +128,11 @@ class EngineConfig:
     ``effect_alpha`` over the effects is the threshold: about 16.5 c for 8 + 8 members at
     1 %, 26 c without the extra 8, with c at least 1 (the variance of one z-score). A
     signature carried by one statistic has no test of its own (see
-    :func:`_directional_test`). The test is run, and its simulations
-    spent, only where the other three find no mismatch. ``effect_alpha`` over the effects
-    is also the level of an exact test of the recording alone (see :func:`run_diagnosis`). (A threshold of 1.5 times the null
-    members' largest would fire on a third of the flights the baseline explains over eleven
-    effects: the largest of a few is a poor estimate of the tail.)
+    :func:`_directional_test`). The test is run, and its simulations spent, only where the
+    other three find no mismatch. ``effect_alpha`` over the effects is also the level of an
+    exact test of the recording alone (see :func:`run_diagnosis`). (A threshold of 1.5
+    times the null members' largest would fire on a third of the flights the baseline
+    explains over eleven effects: the largest of a few is a poor estimate of the tail.)
     """
 
     seeds: int = 12

@@ -113,8 +113,8 @@ def _member_progress(
     return say, tick
 
 
-def _recorded_summaries(path: Path | Flight) -> pd.Series:
-    flight = path if isinstance(path, Flight) else read_flight(path)
+def _recorded_summaries(recording: Path | Flight) -> pd.Series:
+    flight = recording if isinstance(recording, Flight) else read_flight(recording)
     s = flight_summaries(flight, SummaryConfig())
     return pd.Series(s["value"].to_numpy(), index=s["key"].to_numpy())
 

@@ -456,8 +456,9 @@ def run_diagnosis(
     configured shear exponent is the baseline of ``wind_shear``). ``exact`` gives, per
     effect, the p-value of a test of the recording alone whose null distribution is known
     without an ensemble (the segments' mean directions against the vanes' own errors, for
-    a wandering direction): where no other test finds a mismatch, one below
-    ``effect_alpha`` over the effects is one, and that effect is fitted first.
+    a wandering direction): where the loss, top and signature tests find no mismatch, one
+    below ``effect_alpha`` over the effects is one, that effect is fitted first, and the
+    directional test's simulations are not spent.
     """
     cfg = cfg or EngineConfig()
     say = progress or (lambda msg, frac: None)
@@ -542,6 +543,16 @@ def run_diagnosis(
     is_mismatch = (
         (loss0 > threshold or top0 > top_threshold) and int(flagged.sum()) >= cfg.min_flagged
     ) or sig0 > sig_threshold
+    # an exact test of the recording alone, at the directional tests' level (as -log10 p):
+    # it costs no simulation, so it goes before them
+    found_exact = None
+    known = [(e, p) for e, p in (exact or {}).items() if any(sp.id == e for sp in specs)]
+    if known:
+        e, p = min(known, key=lambda kv: kv[1])
+        alpha = cfg.effect_alpha / max(len(specs), 1)
+        tests["exact"] = {"value": -math.log10(max(p, 1e-300)), "threshold": -math.log10(alpha)}
+        if not is_mismatch and p < alpha:
+            found_exact, is_mismatch = e, True
     # where none of those finds a mismatch, the directional test effect by effect (see
     # EngineConfig; its simulations are spent only here): the effect that stands out most
     # against its own null is the evidence, and only it is fitted first (another would fit
@@ -562,15 +573,6 @@ def run_diagnosis(
             tests["effect_signature"] = dict(directional_tests[e])
             if directional_tests[e]["value"] > directional_tests[e]["threshold"]:
                 directional, is_mismatch = e, True
-    # an exact test of the recording alone, at the same family-wise level (as -log10 p)
-    found_exact = None
-    known = [(e, p) for e, p in (exact or {}).items() if any(sp.id == e for sp in specs)]
-    if known:
-        e, p = min(known, key=lambda kv: kv[1])
-        alpha = cfg.effect_alpha / max(len(specs), 1)
-        tests["exact"] = {"value": -math.log10(max(p, 1e-300)), "threshold": -math.log10(alpha)}
-        if not is_mismatch and p < alpha:
-            found_exact, is_mismatch = e, True
     result = DiagnosisResult(
         verdict="mismatch" if is_mismatch else "consistent",
         loss=loss0,

@@ -84,16 +84,10 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
             "found_by_exact": res.found_by_exact,
             # per effect, the p-value of an exact test of the recording alone
             "exact": dict(res.exact),
-            "tests": {
-                k: {q: (v if math.isfinite(v) else None) for q, v in t.items()}
-                for k, t in res.tests.items()
-            },
+            "tests": {k: _finite_or_null(t) for k, t in res.tests.items()},
             # per effect, the directional test against its own null (see the engine)
             # (null where an effect has no test of its own)
-            "directional": {
-                e: {k: (v if math.isfinite(v) else None) for k, v in t.items()}
-                for e, t in res.directional.items()
-            },
+            "directional": {e: _finite_or_null(t) for e, t in res.directional.items()},
         },
         "confounded": [{"effects": [a, b], "signature_cosine": c} for a, b, c in res.confounded],
         "simulations": res.simulations,
@@ -101,6 +95,11 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
     if context:
         doc["context"] = dict(context)
     return doc
+
+
+def _finite_or_null(d: Mapping[str, float]) -> dict[str, float | None]:
+    """``d`` with inf and nan as None (JSON has neither)."""
+    return {k: (v if math.isfinite(v) else None) for k, v in d.items()}
 
 
 def _fmt_params(params: Mapping[str, float], unc: Mapping[str, float] | None = None) -> str:

@@ -226,6 +226,25 @@ def _coherences(
     return out
 
 
+def _row(
+    segment_m: float,
+    channel: str,
+    statistic: str,
+    value: float,
+    band: tuple[float, float] | None = None,
+) -> dict:
+    """One statistic as a row of :func:`flight_summaries`' table."""
+    return {
+        "segment_m": segment_m,
+        "channel": channel,
+        "statistic": statistic,
+        "band_lo": None if band is None else band[0],
+        "band_hi": None if band is None else band[1],
+        "value": float(value),
+        "key": summary_key(segment_m, channel, statistic, band),
+    }
+
+
 def segment_summaries(
     flight: Flight,
     seg: Segment,
@@ -238,19 +257,8 @@ def segment_summaries(
     def add(
         channel: str, statistic: str, value: float | None, band: tuple[float, float] | None = None
     ) -> None:
-        if value is None or not np.isfinite(value):
-            return
-        rows.append(
-            {
-                "segment_m": seg.length_m,
-                "channel": channel,
-                "statistic": statistic,
-                "band_lo": None if band is None else band[0],
-                "band_hi": None if band is None else band[1],
-                "value": float(value),
-                "key": summary_key(seg.length_m, channel, statistic, band),
-            }
-        )
+        if value is not None and np.isfinite(value):
+            rows.append(_row(seg.length_m, channel, statistic, value, band))
 
     t0 = seg.start_s + cfg.settle_s
     track = aerostat_track(flight).between(t0, seg.end_s)
@@ -497,17 +505,7 @@ def flight_summaries(flight: Flight, cfg: SummaryConfig | None = None) -> pd.Dat
             # errors; a wandering direction moves them together (by several degrees
             # where its time scale is a minute or more). (t^2)^(1/3): nearer Gaussian,
             # as Wilson-Hilferty's cube root of a chi-square
-            rows.append(
-                {
-                    "segment_m": seg.length_m,
-                    "channel": "vanes",
-                    "statistic": "offset_t2_cbrt",
-                    "band_lo": None,
-                    "band_hi": None,
-                    "value": offsets[seg.length_m],
-                    "key": summary_key(seg.length_m, "vanes", "offset_t2_cbrt", None),
-                }
-            )
+            rows.append(_row(seg.length_m, "vanes", "offset_t2_cbrt", offsets[seg.length_m]))
     return pd.DataFrame(
         rows, columns=["segment_m", "channel", "statistic", "band_lo", "band_hi", "value", "key"]
     )

@@ -91,8 +91,8 @@ _SCALE_GRID = 41  # grid points over an effect's box before the scale's line sea
 def huber(z: np.ndarray, c: float, clip: float = 6.0) -> np.ndarray:
     """Huber's loss, z^2 inside |z| <= c and linear beyond, held constant past ``clip``.
 
-    The cap keeps one statistic that jumps (a cross-correlation lag that finds a side
-    peak) from deciding alone: no statistic weighs more than 2 c clip - c^2.
+    The cap keeps one statistic far out (a kurtosis that one spike sets) from deciding
+    alone: no statistic weighs more than 2 c clip - c^2.
     """
     a = np.minimum(np.abs(z), clip)
     return np.where(a <= c, a * a, 2 * c * a - c * c)

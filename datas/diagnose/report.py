@@ -35,8 +35,7 @@ _STAT_WORDS = {
     "mean_n": "mean",
     "mean_angle_rad": "mean tether angle",
     "coherence_z": "coherence",
-    "lag_diff_s": "lag",
-    "phase_delay_s": "cross-spectral delay",
+    "coherency_im": "quadrature coherency (its lag)",
     "kurtosis": "kurtosis",
     "offset_t2_cbrt": "mean direction's offset from the flight's (cube root of mean t^2)",
 }

@@ -3,7 +3,8 @@
 Recordings are stochastic (turbulence only partly measured), so recording and simulation
 are compared through statistics that ignore phase: log band powers of x, y, z (CG in the
 segment's wind frame) and tension, means, coherences and lags between tension and the
-geometry, kurtosis, the direction vanes' spread, and how the vanes' and the aerostat's
+geometry (the lags as the coherency's quadrature part, which is smooth in the data),
+kurtosis, the direction vanes' spread, and how the vanes' and the aerostat's
 slow swings agree, and how far apart the segments' mean directions are (a wandering
 direction moves them all). Every statistic is transformed to
 be roughly Gaussian across realisations (log powers, Fisher-z coherences and
@@ -34,6 +35,7 @@ __all__ = [
     "POSITION_BANDS_HZ",
     "TENSION_BANDS_HZ",
     "COHERENCE_BANDS_HZ",
+    "QUADRATURE_BANDS_HZ",
     "segment_summaries",
     "flight_summaries",
     "DirectionOffsetsTest",
@@ -62,14 +64,17 @@ TENSION_BANDS_HZ: tuple[tuple[float, float], ...] = (
     (1.0, 2.4),
 )
 COHERENCE_BANDS_HZ: tuple[tuple[float, float], ...] = ((0.02, 0.1), (0.1, 0.3), (0.3, 1.0))
+#: Bands of the quadrature coherency (the lag of tension behind the geometry), Hz: a tension
+#: time offset tau turns it by 2 pi f tau, most in the highest band below the 5 Hz
+#: tension's Nyquist frequency.
+QUADRATURE_BANDS_HZ: tuple[tuple[float, float], ...] = (*COHERENCE_BANDS_HZ, (1.0, 2.0))
 
 
 @dataclass(frozen=True)
 class SummaryConfig:
-    """Choices of the summaries: Welch window, lag search, segment trimming, slow blocks."""
+    """Choices of the summaries: Welch window, segment trimming, slow blocks."""
 
     window_s: float = 100.0
-    max_lag_s: float = 2.0
     settle_s: float = 0.0
     block_s: float = 10.0
 
@@ -156,56 +161,28 @@ def _band_powers(
     return out
 
 
-def _lag_first_differences(
-    a: NDArray[np.float64], b: NDArray[np.float64], fs: float, max_lag_s: float
-) -> float | None:
-    """Lag (s) of ``a`` behind ``b`` from the cross-correlation peak of first differences."""
-    da, db = np.diff(a), np.diff(b)
-    if len(da) < 32:
-        return None
-    da = (da - da.mean()) / (da.std() + 1e-30)
-    db = (db - db.mean()) / (db.std() + 1e-30)
-    k = int(round(max_lag_s * fs))
-    c = signal.correlate(da, db, mode="full", method="fft") / len(da)
-    mid = len(db) - 1
-    w = c[mid - k : mid + k + 1]
-    i = int(np.argmax(np.abs(w)))
-    shift = 0.0
-    if 0 < i < len(w) - 1:
-        y0, y1, y2 = np.abs(w[i - 1 : i + 2])
-        denom = y0 - 2 * y1 + y2
-        if denom < 0:
-            shift = 0.5 * (y0 - y2) / denom
-    return float((i - k + shift) / fs)
+def _quadrature_coherencies(
+    a: NDArray[np.float64], b: NDArray[np.float64], fs: float, window_s: float
+) -> list[float | None]:
+    """The imaginary part of the band-averaged coherency of ``a`` against ``b``, per band.
 
-
-def _phase_slope_delay(
-    a: NDArray[np.float64],
-    b: NDArray[np.float64],
-    fs: float,
-    window_s: float,
-    band: tuple[float, float] = (0.05, 1.0),
-) -> float | None:
-    """Delay (s) of ``a`` behind ``b`` from the cross-spectral phase slope, coherence-weighted."""
+    It carries the lag between them (a(t) = b(t - tau) turns the coherency by 2 pi f tau)
+    as a smooth function of the data: a lag taken from a cross-correlation peak or a phase
+    slope jumps where the peak changes side or the phase unwraps across a gap, and its
+    ensemble mean then jumps with the parameters a fit varies."""
     nperseg = _nperseg(len(a), fs, window_s)
     if nperseg < 64:
-        return None
-    f, pab = signal.csd(a, b, fs=fs, nperseg=nperseg, detrend="linear")
-    _, coh = signal.coherence(a, b, fs=fs, nperseg=nperseg, detrend="linear")
-    m = (f >= band[0]) & (f <= min(band[1], 0.45 * fs)) & (coh > 0.2)
-    if m.sum() < 3:
-        return None
-    # a(t) = b(t - tau): scipy's P_ab = conj(A) B = |B|^2 exp(i omega tau)
-    phase = np.unwrap(np.angle(pab[m]))
-    w = coh[m] / (1 - coh[m] + 1e-6)
-    omega = 2 * np.pi * f[m]
-    # weighted least squares through a free intercept: phase = phi0 + omega tau
-    W = np.sum(w)
-    om, ph = np.sum(w * omega) / W, np.sum(w * phase) / W
-    den = np.sum(w * (omega - om) ** 2)
-    if den <= 0:
-        return None
-    return float(np.sum(w * (omega - om) * (phase - ph)) / den)
+        return [None] * len(QUADRATURE_BANDS_HZ)
+    kw = {"fs": fs, "nperseg": nperseg, "detrend": "linear"}
+    f, pab = signal.csd(a, b, **kw)
+    _, paa = signal.welch(a, **kw)
+    _, pbb = signal.welch(b, **kw)
+    out: list[float | None] = []
+    for lo, hi in QUADRATURE_BANDS_HZ:
+        m = _band_mask(f, lo, hi)
+        den = math.sqrt(float(np.sum(paa[m])) * float(np.sum(pbb[m]))) if m.any() else 0.0
+        out.append(None if hi > fs / 2 or den <= 0 else float(np.imag(np.sum(pab[m])) / den))
+    return out
 
 
 def _coherences(
@@ -304,16 +281,12 @@ def segment_summaries(
                     COHERENCE_BANDS_HZ, _coherences(Tu, c, fs_t, cfg.window_s), strict=True
                 ):
                     add(f"tension~{other}", "coherence_z", v, band)
-                add(
-                    f"tension~{other}",
-                    "lag_diff_s",
-                    _lag_first_differences(Tu, c, fs_t, cfg.max_lag_s),
-                )
-                add(
-                    f"tension~{other}",
-                    "phase_delay_s",
-                    _phase_slope_delay(Tu, c, fs_t, cfg.window_s),
-                )
+                for band, v in zip(
+                    QUADRATURE_BANDS_HZ,
+                    _quadrature_coherencies(Tu, c, fs_t, cfg.window_s),
+                    strict=True,
+                ):
+                    add(f"tension~{other}", "coherency_im", v, band)
     # the vanes: spread and slow wander of the direction (meander)
     vane_logs = []
     vane_blocks = []

@@ -179,3 +179,44 @@ def test_coherences_do_not_depend_on_when_the_load_cell_samples():
     assert abs(same - midway) < 0.02 * same
     raw_same, raw_midway = coherence(0.0, False), coherence(0.137, False)
     assert raw_midway - raw_same > 0.15  # the defect this guards against
+
+
+def _delayed(b: np.ndarray, fs: float, tau: float) -> np.ndarray:
+    """``b`` late by ``tau`` (s), a fraction of a sample included (a Fourier shift)."""
+    f = np.fft.rfftfreq(len(b), 1 / fs)
+    return np.fft.irfft(np.fft.rfft(b) * np.exp(-2j * np.pi * f * tau), len(b))
+
+
+def test_the_quadrature_coherency_of_a_delayed_copy_is_the_mean_sine_of_its_phase():
+    """A tension late by tau on white motion: in each band the coherency is exp(i 2 pi f
+    tau), so its quadrature part is the band's mean of sin(2 pi f tau), whatever the gain;
+    and it moves smoothly with tau (a sixth of a sample moves it by under 0.07)."""
+    from datas.diagnose.summaries import QUADRATURE_BANDS_HZ, _quadrature_coherencies
+
+    rng = np.random.default_rng(11)
+    fs, n = 5.0, 9000  # 30 min of 5 Hz tension
+    b = rng.standard_normal(n)
+    for tau in (0.15, -0.3, 0.4):
+        q = _quadrature_coherencies(40.0 * _delayed(b, fs, tau), b, fs, 100.0)
+        for (lo, hi), v in zip(QUADRATURE_BANDS_HZ, q, strict=True):
+            f = np.linspace(lo, hi, 200)
+            assert v == pytest.approx(np.mean(np.sin(2 * np.pi * f * tau)), abs=0.03)
+    # a sweep of tau in sixths of a sample: each step moves it by what the sine moves,
+    # never by a jump (the cross-correlation peak's lag moves in steps or changes side)
+    taus = np.arange(0.1, 0.5, 0.2 / 6)
+    q = np.array([_quadrature_coherencies(_delayed(b, fs, t), b, fs, 100.0) for t in taus])
+    want = np.array(
+        [
+            [
+                np.mean(np.sin(2 * np.pi * np.linspace(lo, hi, 200) * t))
+                for lo, hi in QUADRATURE_BANDS_HZ
+            ]
+            for t in taus
+        ]
+    )
+    assert np.max(np.abs(np.diff(q, axis=0) - np.diff(want, axis=0))) < 0.02
+    # independent series: near 0 in every band (a few hundredths of sampling error)
+    q = _quadrature_coherencies(rng.standard_normal(n), b, fs, 100.0)
+    assert np.max(np.abs(q)) < 0.1
+    # the top band lies above the Nyquist frequency of slower tension: no value
+    assert _quadrature_coherencies(b[::2], b[::2], fs / 2, 100.0)[-1] is None

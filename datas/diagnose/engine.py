@@ -16,7 +16,8 @@ diagnosis-notes.md lays out:
    loss it leaves rank them; signatures' cosines say which are confounded.
 3. **Quantify and check.** The best candidates are fitted by re-simulating at the
    linear estimate and refining along the chords between the simulated points (up to
-   three ensembles); the stated uncertainty is the scatter of the same fit on the null's
+   three ensembles), each statistic weighed by its spread at the first of them (two-step
+   GMM); the stated uncertainty is the scatter of the same fit on the null's
    members where that exceeds the curvature's figure; every fit is checked leave one
    segment out (real physics transfers across tether lengths, a fudge does not): the
    first effect must improve all held-out segments but one (by ``heldout_min_gain``) and
@@ -104,7 +105,11 @@ class EngineConfig:
 
     ``seeds`` is the ensemble size for detection and fits, ``signature_seeds`` for the
     signatures (common random numbers make a few enough); ``huber_c`` bounds each
-    statistic's weight. A mismatch is one of three tests against the sim-against-sim
+    statistic's weight. With ``two_step_weights`` a fit weighs each statistic by its
+    spread at the fit's first estimate, not the baseline's (an effect can make some
+    statistics far noisier than the baseline has them).
+
+    A mismatch is one of three tests against the sim-against-sim
     null: the whole loss beyond ``null_factor`` times the null's median, or the largest
     ``top_m`` z^2 beyond ``top_factor`` times the null's largest, each with at least
     ``min_flagged`` statistics beyond ``z_flag``; or the loss one effect's signature
@@ -144,6 +149,7 @@ class EngineConfig:
     max_candidates_fitted: int = 3
     max_effects: int = 2
     refine_iterations: int = 3
+    two_step_weights: bool = True
     heldout_min_gain: float = 0.05
     min_relative_gain: float = 0.3
     min_further_z: float = 2.0
@@ -246,6 +252,14 @@ class _Stats:
         self.sigma = np.sqrt(base.sd**2 * (1 + 1.0 / n) + floor**2)
         self.r = r
         self.c = c
+
+    def weighted_by(self, ens: Ensemble) -> _Stats:
+        """The same recording against ``ens``'s spread (where it has one): the weights of
+        a fit's second step."""
+        w = _Stats(ens, self.r, self.c)
+        w.sigma = np.where(np.isfinite(w.sigma) & (w.sigma > 0), w.sigma, self.sigma)
+        w.mu = self.mu
+        return w
 
     def z(self, mean: np.ndarray | None = None) -> np.ndarray:
         mu = self.mu if mean is None else mean
@@ -835,12 +849,19 @@ def _refine(
     # as log band powers do, stops short of the answer)
     path: list[tuple[float, np.ndarray]] = [(0.0, current_mean)]
     box = (min(lo, hi), max(lo, hi))
+    st_fit, reweighted = st, False  # the first step's weights: the baseline's spread
     for _ in range(cfg.refine_iterations):
         settings = fitted_settings([*prev, (spec, a)])
         ens = Ensemble.from_series(settings, ensemble(settings, seeds), keys)
+        if cfg.two_step_weights and not reweighted:
+            # two-step weights, as in two-step GMM: each statistic's spread at the first
+            # estimate, where the effect makes some noisier than the baseline's spread says
+            # (vertical gusts the quadrature coherency of tension and heave at 0.02-0.1 Hz:
+            # weighed by the baseline's spread it held sigma_w 22 % low)
+            st_fit, reweighted = st.weighted_by(ens), True
         if all(abs(a - a_) > 1e-9 * max(abs(a), 1.0) for a_, _ in path):
             path.append((a, ens.mean))
-        a_new, _ = _fit_path(st, path, box)
+        a_new, _ = _fit_path(st_fit, path, box)
         converged = abs(a_new - a) <= 0.1 * abs(a)
         a = a_new
         if converged or abs(a) < 1e-12:

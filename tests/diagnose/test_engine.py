@@ -326,3 +326,46 @@ def test_an_exact_test_of_the_recording_alone_decides_where_the_others_find_noth
     assert missed >= 10
     assert named >= 5
     assert wrong == []
+
+
+class NoisierToy(Toy):
+    """Gusts that also make a quarter of the statistics noisier as they move them (as they
+    do the quadrature coherency of tension and heave): those statistics' spread grows from
+    1 to 1 + 3 a/step, and their mean moves 3 sigma more per step."""
+
+    def summaries(self, settings, seeds):
+        self.calls += len(seeds)
+        spec = EFFECTS["vertical_gusts"]
+        gusts = settings.get("vertical_gusts")
+        a = spec.coordinate_of(gusts["sigma_w"]) / spec.step if gusts else 0.0
+        sd = np.ones(len(self.keys))
+        sd[::4] = 1 + 3 * a
+        m = self.mean(settings)
+        m[::4] += 9.0 * a
+        out = []
+        for seed in seeds:
+            noise = np.random.default_rng(seed).normal(0, 1, len(self.keys))
+            out.append(pd.Series(m + sd * noise, index=self.keys))
+        return out
+
+
+def test_two_step_weights_fit_an_effect_that_makes_statistics_noisier_more_closely():
+    """Weighed by the baseline's spread, the statistics the effect makes noisier count as
+    if they were still sharp; weighed by the spread at the first estimate they do not:
+    over 12 recordings the RMS error of sigma_w falls by a third or more (measured: 0.025
+    to 0.012 of the truth)."""
+    spec = EFFECTS["vertical_gusts"]
+    truth = spec.params(1.5 * spec.step)["sigma_w"]
+    rms = {}
+    for two_step in (False, True):
+        errors = []
+        for k in range(12):
+            toy = NoisierToy()
+            r = toy.summaries({"vertical_gusts": spec.params(1.5 * spec.step)}, [500 + k])[0]
+            res = run_diagnosis(r, toy, replace(CFG, two_step_weights=two_step))
+            named = [c.effect for c in res.chosen]
+            # (weighed by the baseline's spread, one of the 12 adds a C_D of 0.574)
+            assert named == ["vertical_gusts"] if two_step else named[0] == "vertical_gusts"
+            errors.append(res.chosen[0].params["sigma_w"] / truth - 1)
+        rms[two_step] = float(np.sqrt(np.mean(np.square(errors))))
+    assert rms[True] < 0.67 * rms[False], rms

@@ -161,22 +161,36 @@ def _band_powers(
     return out
 
 
-def _quadrature_coherencies(
+Spectra = tuple[
+    NDArray[np.float64], NDArray[np.complex128], NDArray[np.float64], NDArray[np.float64]
+]
+
+
+def _cross_spectra(
     a: NDArray[np.float64], b: NDArray[np.float64], fs: float, window_s: float
-) -> list[float | None]:
+) -> Spectra | None:
+    """Welch spectra (f, P_ab, P_aa, P_bb) of ``a`` and ``b``, once for both the coherences
+    and the quadrature coherencies; None where the record is too short for them."""
+    nperseg = _nperseg(len(a), fs, window_s)
+    if nperseg < 64:
+        return None
+    kw = {"fs": fs, "nperseg": nperseg, "detrend": "linear"}
+    f, pab = signal.csd(a, b, **kw)
+    _, paa = signal.welch(a, **kw)
+    _, pbb = signal.welch(b, **kw)
+    return f, pab, paa, pbb
+
+
+def _quadrature_coherencies(spectra: Spectra | None, fs: float) -> list[float | None]:
     """The imaginary part of the band-averaged coherency of ``a`` against ``b``, per band.
 
     It carries the lag between them (a(t) = b(t - tau) turns the coherency by 2 pi f tau)
     as a smooth function of the data: a lag taken from a cross-correlation peak or a phase
     slope jumps where the peak changes side or the phase unwraps across a gap, and its
     ensemble mean then jumps with the parameters a fit varies."""
-    nperseg = _nperseg(len(a), fs, window_s)
-    if nperseg < 64:
+    if spectra is None:
         return [None] * len(QUADRATURE_BANDS_HZ)
-    kw = {"fs": fs, "nperseg": nperseg, "detrend": "linear"}
-    f, pab = signal.csd(a, b, **kw)
-    _, paa = signal.welch(a, **kw)
-    _, pbb = signal.welch(b, **kw)
+    f, pab, paa, pbb = spectra
     out: list[float | None] = []
     for lo, hi in QUADRATURE_BANDS_HZ:
         m = _band_mask(f, lo, hi)
@@ -185,13 +199,12 @@ def _quadrature_coherencies(
     return out
 
 
-def _coherences(
-    a: NDArray[np.float64], b: NDArray[np.float64], fs: float, window_s: float
-) -> list[float | None]:
-    nperseg = _nperseg(len(a), fs, window_s)
-    if nperseg < 64:
+def _coherences(spectra: Spectra | None, fs: float) -> list[float | None]:
+    """Fisher z of the mean magnitude-squared coherence |P_ab|^2 / (P_aa P_bb), per band."""
+    if spectra is None:
         return [None] * len(COHERENCE_BANDS_HZ)
-    f, coh = signal.coherence(a, b, fs=fs, nperseg=nperseg, detrend="linear")
+    f, pab, paa, pbb = spectra
+    coh = np.abs(pab) ** 2 / paa / pbb  # as scipy.signal.coherence
     out: list[float | None] = []
     for lo, hi in COHERENCE_BANDS_HZ:
         m = _band_mask(f, lo, hi)
@@ -277,14 +290,11 @@ def segment_summaries(
             ):
                 add("tension", "log_power", v, band)
             for other, c in (("z", zt), ("x", xt)):
-                for band, v in zip(
-                    COHERENCE_BANDS_HZ, _coherences(Tu, c, fs_t, cfg.window_s), strict=True
-                ):
+                spectra = _cross_spectra(Tu, c, fs_t, cfg.window_s)
+                for band, v in zip(COHERENCE_BANDS_HZ, _coherences(spectra, fs_t), strict=True):
                     add(f"tension~{other}", "coherence_z", v, band)
                 for band, v in zip(
-                    QUADRATURE_BANDS_HZ,
-                    _quadrature_coherencies(Tu, c, fs_t, cfg.window_s),
-                    strict=True,
+                    QUADRATURE_BANDS_HZ, _quadrature_coherencies(spectra, fs_t), strict=True
                 ):
                     add(f"tension~{other}", "coherency_im", v, band)
     # the vanes: spread and slow wander of the direction (meander)

@@ -159,7 +159,7 @@ def test_coherences_do_not_depend_on_when_the_load_cell_samples():
     samples): Fisher z 1.12 against 1.36."""
     from scipy import signal
 
-    from datas.diagnose.summaries import _coherences, _onto_grid
+    from datas.diagnose.summaries import _coherences, _cross_spectra, _onto_grid
 
     rng = np.random.default_rng(3)
     fs, fs_t, n = 10.0, 5.0, 36000
@@ -173,7 +173,7 @@ def test_coherences_do_not_depend_on_when_the_load_cell_samples():
         grid = np.arange(offset, t[-1], 1 / fs_t)
         T = 100 * np.interp(grid, t, motion) + 0.2 * rng.standard_normal(len(grid))
         zt = _onto_grid(grid, 0.0, z, fs, fs_t) if filtered else np.interp(grid, t, z)
-        return _coherences(T, zt, fs_t, 100.0)[-1]  # the 0.3-1 Hz band
+        return _coherences(_cross_spectra(T, zt, fs_t, 100.0), fs_t)[-1]  # the 0.3-1 Hz band
 
     same, midway = coherence(0.0, True), coherence(0.137, True)
     assert abs(same - midway) < 0.02 * same
@@ -191,20 +191,27 @@ def test_the_quadrature_coherency_of_a_delayed_copy_is_the_mean_sine_of_its_phas
     """A tension late by tau on white motion: in each band the coherency is exp(i 2 pi f
     tau), so its quadrature part is the band's mean of sin(2 pi f tau), whatever the gain;
     and it moves smoothly with tau (a sixth of a sample moves it by under 0.07)."""
-    from datas.diagnose.summaries import QUADRATURE_BANDS_HZ, _quadrature_coherencies
+    from datas.diagnose.summaries import (
+        QUADRATURE_BANDS_HZ,
+        _cross_spectra,
+        _quadrature_coherencies,
+    )
+
+    def quadrature(a, b, fs):
+        return _quadrature_coherencies(_cross_spectra(a, b, fs, 100.0), fs)
 
     rng = np.random.default_rng(11)
     fs, n = 5.0, 9000  # 30 min of 5 Hz tension
     b = rng.standard_normal(n)
     for tau in (0.15, -0.3, 0.4):
-        q = _quadrature_coherencies(40.0 * _delayed(b, fs, tau), b, fs, 100.0)
+        q = quadrature(40.0 * _delayed(b, fs, tau), b, fs)
         for (lo, hi), v in zip(QUADRATURE_BANDS_HZ, q, strict=True):
             f = np.linspace(lo, hi, 200)
             assert v == pytest.approx(np.mean(np.sin(2 * np.pi * f * tau)), abs=0.03)
     # a sweep of tau in sixths of a sample: each step moves it by what the sine moves,
     # never by a jump (the cross-correlation peak's lag moves in steps or changes side)
     taus = np.arange(0.1, 0.5, 0.2 / 6)
-    q = np.array([_quadrature_coherencies(_delayed(b, fs, t), b, fs, 100.0) for t in taus])
+    q = np.array([quadrature(_delayed(b, fs, t), b, fs) for t in taus])
     want = np.array(
         [
             [
@@ -216,7 +223,7 @@ def test_the_quadrature_coherency_of_a_delayed_copy_is_the_mean_sine_of_its_phas
     )
     assert np.max(np.abs(np.diff(q, axis=0) - np.diff(want, axis=0))) < 0.02
     # independent series: near 0 in every band (a few hundredths of sampling error)
-    q = _quadrature_coherencies(rng.standard_normal(n), b, fs, 100.0)
+    q = quadrature(rng.standard_normal(n), b, fs)
     assert np.max(np.abs(q)) < 0.1
     # the top band lies above the Nyquist frequency of slower tension: no value
-    assert _quadrature_coherencies(b[::2], b[::2], fs / 2, 100.0)[-1] is None
+    assert quadrature(b[::2], b[::2], fs / 2)[-1] is None

@@ -23,7 +23,8 @@ class EffectSpec:
     scalar ``a`` maps onto it: ``"linear"``: primary = base + a; ``"variance"``:
     primary = sqrt(base^2 + a) (a is a change of variance); ``"log"``:
     primary = base exp(a). ``step`` is the secant step in ``a``; ``secondary`` are the
-    other parameters with the values used while the effect is on.
+    other parameters with the values used while the effect is on; the fit holds them, and
+    the stated uncertainty of the primary allows for each over its ``held_range``.
     """
 
     id: str
@@ -37,6 +38,9 @@ class EffectSpec:
     resimulate: bool = True  # False: acts on the instruments only, the truth is reused
     #: the least value the primary may take (the shear exponent: 0), whatever the baseline
     floor: float | None = None
+    #: each held secondary parameter's plausible range (log-uniform about its held value),
+    #: over which the stated uncertainty of the primary is marginalised
+    held_range: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def bounds(self, baseline: float | None = None) -> tuple[float, float]:
         """``a_bounds``, narrowed where the baseline would put the primary below ``floor``
@@ -84,6 +88,7 @@ EFFECTS: dict[str, EffectSpec] = {
             0.36,
             (0.0, 9.0),
             secondary={"L_w": 20.0},
+            held_range={"L_w": (10.0, 40.0)},  # about the aerostat's height (15-45 m)
             physics="vertical gusts w' at the aerostat, which the cup anemometers do not "
             "record: they heave the aerostat and load the tether in spikes",
         ),
@@ -95,6 +100,7 @@ EFFECTS: dict[str, EffectSpec] = {
             150.0,
             (0.0, 3600.0),
             secondary={"tau": 120.0},
+            held_range={"tau": (60.0, 240.0)},
             physics="a slowly wandering mean wind direction, which swings the blown-down "
             "aerostat sideways and along the wind at low frequency",
         ),

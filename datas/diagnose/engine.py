@@ -32,6 +32,7 @@ simulator and on toy models in the tests.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -211,6 +212,9 @@ class Chosen:
     params: dict[str, float]
     uncertainty: dict[str, float]
     a: float
+    #: per held secondary parameter: its ``range`` (low, high) and the primary's value the
+    #: fit would give at each end (``primary``), which the uncertainty allows for
+    held: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
 
 
 @dataclass
@@ -646,6 +650,7 @@ def run_diagnosis(
         return {sp.id: sp.params(a, spec_base(sp)) for sp, a in extra}
 
     secants: dict[str, np.ndarray] = {}  # z per unit of a, from the model before the effect
+    fits: dict[str, _Fit] = {}
     for round_ in range(cfg.max_effects):
         if round_ > 0:
             # what is left, by the same three tests as the detection: within the
@@ -695,7 +700,7 @@ def run_diagnosis(
             )
             if fit is None:
                 continue
-            a, mean_a = fit
+            a, mean_a = fit.a, fit.mean
             loss_a = st.loss(mean_a)
             # leave one segment out: fit a on the others along the secant, predict held out
             held = {}
@@ -742,12 +747,13 @@ def run_diagnosis(
                 )
                 improves = improves and abs(a) >= cfg.min_further_z * sa
             if improves and bic_new < bic_old and (best is None or loss_a < best[2]):
-                best = (spec, a, loss_a, mean_a, held, s_secant)
+                best = (spec, a, loss_a, mean_a, held, s_secant, fit)
         if best is None:
             break
-        spec, a, loss_a, mean_a, held, s_secant = best
+        spec, a, loss_a, mean_a, held, s_secant, fit = best
         chosen.append((spec, a, mean_a))
         secants[spec.id] = s_secant
+        fits[spec.id] = fit
         current_mean, current_loss = mean_a, loss_a
         result.fit.setdefault("heldout_folds", {})[spec.id] = [
             {"segment_m": h, "before": b, "after": a_} for h, (b, a_) in sorted(held.items())
@@ -759,6 +765,32 @@ def run_diagnosis(
             )
     result.fit["after"] = current_loss
     for spec, a, _mean in chosen:
+        # the secondary parameters the fit holds (gusts' L_w): how far the answer would move
+        # over each one's plausible range, by a linearised fit with that parameter free
+        held: dict[str, dict[str, tuple[float, float]]] = {}
+        held_var = 0.0
+        for name in spec.held_range:
+            say(f"{spec.id}: {name} held", 0.95)
+            var, shifts = _held_parameter(
+                spec,
+                name,
+                fits[spec.id],
+                ensemble,
+                sig_seeds,
+                keys,
+                current_loss,
+                n_stats,
+                current_mean,
+                cfg.huber_c,
+            )
+            held_var += var
+            held[name] = {
+                "range": spec.held_range[name],
+                "primary": tuple(
+                    spec.value(float(np.clip(a + d, *bounds[spec.id])), spec_base(spec))
+                    for d in shifts
+                ),
+            }
         sa = _uncertainty(
             spec,
             signatures[spec.id],
@@ -769,12 +801,18 @@ def run_diagnosis(
             null_z,
             cfg,
             bounds[spec.id],
+            fits[spec.id].scatter(),
         )
+        sa = math.sqrt(sa * sa + held_var)
         hi_v = spec.value(a + sa, spec_base(spec))
         lo_v = spec.value(max(a - sa, bounds[spec.id][0]), spec_base(spec))
         result.chosen.append(
             Chosen(
-                spec.id, spec.params(a, spec_base(spec)), {spec.primary: abs(hi_v - lo_v) / 2}, a
+                spec.id,
+                spec.params(a, spec_base(spec)),
+                {spec.primary: abs(hi_v - lo_v) / 2},
+                a,
+                held,
             )
         )
     result.z_after = dict(zip(keys, st.z(current_mean).tolist(), strict=True))
@@ -793,8 +831,10 @@ def _uncertainty(
     null_z: Sequence[np.ndarray],
     cfg: EngineConfig,
     bounds: tuple[float, float],
+    at_estimate: float = 0.0,
 ) -> float:
-    """The stated uncertainty of a fitted coordinate a (its units)."""
+    """The stated uncertainty of a fitted coordinate a (its units): at least the fit's
+    scatter on the baseline's members and ``at_estimate`` (:meth:`_Fit.scatter`)."""
     m = np.isfinite(signature)
     resid = loss / max(n_stats - n_effects, 1)
     sa = math.sqrt(max(resid, 1.0)) / (np.linalg.norm(signature[m]) + 1e-30) * spec.step
@@ -802,7 +842,71 @@ def _uncertainty(
     # flight's conditions move together (the mean geometry under the 10 m wind's
     # sampling error) are not; the scatter of the same fit on the null's members (a
     # parametric bootstrap: each member drew its own conditions) is the honest figure
-    return max(sa, _null_scatter(null_z, secant, cfg.huber_c, bounds))
+    # an effect that adds variance makes the statistics noisier at the estimate than at
+    # the baseline (a wandering direction's segment means): the scatter there, too
+    return max(sa, _null_scatter(null_z, secant, cfg.huber_c, bounds), at_estimate)
+
+
+def _held_parameter(
+    spec: EffectSpec,
+    name: str,
+    fit: _Fit,
+    ensemble: Callable[[Settings, Sequence[int]], list[pd.Series]],
+    sig_seeds: Sequence[int],
+    keys: list[str],
+    loss: float,
+    n_stats: int,
+    mean: np.ndarray,
+    c: float,
+) -> tuple[float, tuple[float, float]]:
+    """What holding ``spec``'s secondary ``name`` does to the fitted coordinate a.
+
+    With l = ln(value / held) the summaries near the estimate are taken as linear in a
+    and l: S_a the fit's path there, S_l a step to 1.5 times the held value (common
+    random numbers against the estimate's members), both in z. Holding l, the best a
+    moves by b = -(S_a . S_l) / (S_a . S_a) per unit of l. l is log-uniform over its
+    ``held_range`` (variance ln(hi / lo)^2 / 12) a priori, and what the data say of it
+    beside a (the Schur complement S_l . S_l - (S_a . S_l)^2 / (S_a . S_a), over the
+    residual variance per statistic) narrows that. a's error from holding l is b times
+    l's, whose mean square is the posterior's variance plus the square of its mean (the
+    residual at the fitted model's ``mean``, in z capped at ``c``, projected on S_l clear
+    of S_a).
+    Returns that (a's units squared) and a's shifts at the range's ends."""
+    held = spec.secondary[name]
+    lo, hi = spec.held_range[name]
+    dl = math.log(1.5)
+    _, settings, at = fit.nearest()
+    moved = {k: dict(v) for k, v in settings.items()}
+    moved[spec.id][name] = held * 1.5
+    n = len(sig_seeds)
+    values = Ensemble.from_series(moved, ensemble(moved, list(sig_seeds)), keys).values
+    s_l = np.nanmean(values - at[:n], axis=0) / fit.st.sigma / dl
+    s_a = _path_slope(fit.path, fit.a) / fit.st.sigma
+    m = np.isfinite(s_l) & np.isfinite(s_a)
+    s_l, s_a = s_l[m], s_a[m]
+    i_aa = float(s_a @ s_a)
+    if i_aa <= 0:
+        return 0.0, (0.0, 0.0)
+    i_al, i_ll = float(s_a @ s_l), float(s_l @ s_l)
+    b = -i_al / i_aa
+    resid = max(loss / max(n_stats - 1, 1), 1.0)
+    prior = math.log(hi / lo) ** 2 / 12.0
+    post = 1.0 / (max(i_ll - i_al * i_al / i_aa, 0.0) / resid + 1.0 / prior)
+    # where the residual at the estimate lies along S_l (clear of S_a), l is not where it
+    # is held: the posterior mean, whose square the held estimate's error also carries
+    r = np.clip(fit.st.z(mean)[m], -c, c)
+    s_perp = s_l - (i_al / i_aa) * s_a
+    l_hat = post * float(s_perp @ r) / resid
+    return b * b * (post + l_hat * l_hat), (b * math.log(lo / held), b * math.log(hi / held))
+
+
+def _path_slope(path: Sequence[tuple[float, np.ndarray]], a: float) -> np.ndarray:
+    """d(summaries)/da of :func:`_path_mean` at ``a`` (the chord it takes there)."""
+    pts = sorted(path, key=lambda p: p[0])
+    xs = np.array([p[0] for p in pts])
+    j = int(np.clip(np.searchsorted(xs, a) - 1, 0, len(pts) - 2))
+    (a0, m0), (a1, m1) = pts[j], pts[j + 1]
+    return (m1 - m0) / (a1 - a0)
 
 
 def _null_scatter(
@@ -829,7 +933,7 @@ def _refine(
     seeds: list[int],
     keys: list[str],
     fitted_settings: Callable[[list[tuple[EffectSpec, float]]], Settings],
-) -> tuple[float, np.ndarray] | None:
+) -> _Fit | None:
     """Fit the coordinate a of ``spec`` by re-simulating at estimates along the secant."""
     lo, hi = spec.bounds(base_value)
     zc = st.z(current_mean)
@@ -850,9 +954,11 @@ def _refine(
     path: list[tuple[float, np.ndarray]] = [(0.0, current_mean)]
     box = (min(lo, hi), max(lo, hi))
     st_fit, reweighted = st, False  # the first step's weights: the baseline's spread
+    members: dict[float, tuple[Settings, np.ndarray]] = {}  # settings, members
     for _ in range(cfg.refine_iterations):
         settings = fitted_settings([*prev, (spec, a)])
         ens = Ensemble.from_series(settings, ensemble(settings, seeds), keys)
+        members[a] = (settings, ens.values)
         if cfg.two_step_weights and not reweighted:
             # two-step weights, as in two-step GMM: each statistic's spread at the first
             # estimate, where the effect makes some noisier than the baseline's spread says
@@ -868,7 +974,45 @@ def _refine(
             break
     if abs(a) < 1e-12:
         return None
-    return a, _path_mean(path, a)
+    return _Fit(a, _path_mean(path, a), path, st_fit, members, box)
+
+
+@dataclass
+class _Fit:
+    """One effect's fit: the coordinate ``a``, the summaries there, the simulated
+    ``path`` they were taken from, the weights of its last step, and the members of each
+    simulated estimate (for the scatter of the fit at the estimate)."""
+
+    a: float
+    mean: np.ndarray
+    path: list[tuple[float, np.ndarray]]
+    st: _Stats
+    members: dict[float, tuple[Settings, np.ndarray]]
+    box: tuple[float, float]
+
+    def nearest(self) -> tuple[float, Settings, np.ndarray]:
+        """The simulated estimate nearest ``a``: its a, settings and members' summaries."""
+        a_k = min(self.members, key=lambda x: abs(x - self.a))
+        return a_k, *self.members[a_k]
+
+    def scatter(self) -> float:
+        """Standard deviation of the same fit on each member of the simulated estimate
+        nearest ``a``, the path's point there taken without it (a parametric bootstrap at
+        the estimate, where an effect that adds variance makes the recording's own
+        statistics noisier than the baseline's null says); 0 with fewer than 3 members."""
+        a_k, _, vals = self.nearest()
+        n = vals.shape[0]
+        if n < 3:
+            return 0.0
+        out = []
+        for j in range(n):
+            rest = np.delete(vals, j, axis=0)
+            mean_j = np.nanmean(rest, axis=0)
+            path_j = [(x, mean_j if x == a_k else m) for x, m in self.path]
+            st_j = copy.copy(self.st)
+            st_j.r = vals[j]
+            out.append(_fit_path(st_j, path_j, self.box)[0])
+        return float(np.std(out, ddof=1))
 
 
 def _path_mean(path: Sequence[tuple[float, np.ndarray]], a: float) -> np.ndarray:

@@ -69,7 +69,15 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
             {"effect": c.effect, "score": c.score, "params": c.params} for c in res.candidates
         ],
         "chosen": [
-            {"effect": c.effect, "params": c.params, "uncertainty": c.uncertainty}
+            {
+                "effect": c.effect,
+                "params": c.params,
+                "uncertainty": c.uncertainty,
+                "held": {
+                    k: {"range": list(v["range"]), "primary": list(v["primary"])}
+                    for k, v in c.held.items()
+                },
+            }
             for c in res.chosen
         ],
         "fit": dict(res.fit),
@@ -176,7 +184,14 @@ def explanation(res: DiagnosisResult) -> str:
         spec = EFFECTS[c.effect]
         text.append(
             f"The model leaves out {c.effect.replace('_', ' ')}: {spec.physics}. Fitted "
-            f"{_fmt_params(c.params, c.uncertainty)}."
+            f"{_fmt_params(c.params, c.uncertainty)}"
+            + "".join(
+                f" ({k} held at {c.params[k]:.3g}: over {h['range'][0]:g}-{h['range'][1]:g} "
+                f"the fit would give {spec.primary} {h['primary'][0]:.3g}-{h['primary'][1]:.3g}, "
+                "which the uncertainty allows for)"
+                for k, h in c.held.items()
+            )
+            + "."
         )
     f = res.fit
     text.append(

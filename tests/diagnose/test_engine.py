@@ -369,3 +369,42 @@ def test_two_step_weights_fit_an_effect_that_makes_statistics_noisier_more_close
             errors.append(res.chosen[0].params["sigma_w"] / truth - 1)
         rms[two_step] = float(np.sqrt(np.mean(np.square(errors))))
     assert rms[True] < 0.67 * rms[False], rms
+
+
+class ToyWithLengthScale(Toy):
+    """Gusts whose length scale L_w also moves the statistics: per unit of ln(L_w / 20 m),
+    2 sigma along a direction 0.8 of which is the gusts' own (so a fit holding L_w at
+    20 m takes part of the change for sigma_w)."""
+
+    def mean(self, settings) -> np.ndarray:
+        m = super().mean(settings)
+        gusts = settings.get("vertical_gusts")
+        if gusts:
+            rng = np.random.default_rng(77)
+            other = rng.normal(0, 1, N_STATS)
+            g = self.directions["vertical_gusts"]
+            other -= g * (other @ g) / (g @ g)
+            other *= np.linalg.norm(g) / np.linalg.norm(other)
+            d = 0.8 * g + 0.6 * other
+            m += 2.0 * np.log(gusts["L_w"] / 20.0) * np.tile(d, 3) * self.scale
+        return m
+
+
+def test_the_stated_uncertainty_allows_for_the_length_scale_the_fit_holds():
+    """A recording with L_w = 35 m, fitted with L_w held at 20 m: sigma_w comes out high,
+    by more than its own sampling error; the stated uncertainty, with L_w marginalised over
+    10-40 m, covers the truth, and the fit's answers at the range's ends bracket it."""
+    spec = EFFECTS["vertical_gusts"]
+    truth = {"vertical_gusts": {**spec.params(2.0 * spec.step), "L_w": 35.0}}
+    sigma_w = truth["vertical_gusts"]["sigma_w"]
+    for seed in (501, 502):
+        toy = ToyWithLengthScale()
+        res = run_diagnosis(toy.summaries(truth, [seed])[0], toy, CFG)
+        (c,) = [c for c in res.chosen if c.effect == "vertical_gusts"]
+        fitted, u = c.params["sigma_w"], c.uncertainty["sigma_w"]
+        assert c.params["L_w"] == 20.0
+        lo_end, hi_end = c.held["L_w"]["primary"]  # the fit at L_w 10 and 40 m
+        assert fitted - sigma_w > 0.03, (fitted, sigma_w)  # held at 20 m: biased high
+        assert hi_end < sigma_w < lo_end or abs(hi_end - sigma_w) < 0.5 * (fitted - sigma_w)
+        assert abs(fitted - sigma_w) <= 2 * u, (fitted, u, sigma_w)
+        assert res.simulations > 0

@@ -902,10 +902,7 @@ def _held_parameter(
 
 def _path_slope(path: Sequence[tuple[float, np.ndarray]], a: float) -> np.ndarray:
     """d(summaries)/da of :func:`_path_mean` at ``a`` (the chord it takes there)."""
-    pts = sorted(path, key=lambda p: p[0])
-    xs = np.array([p[0] for p in pts])
-    j = int(np.clip(np.searchsorted(xs, a) - 1, 0, len(pts) - 2))
-    (a0, m0), (a1, m1) = pts[j], pts[j + 1]
+    (a0, m0), (a1, m1) = _chord(path, a)
     return (m1 - m0) / (a1 - a0)
 
 
@@ -1018,13 +1015,21 @@ class _Fit:
 def _path_mean(path: Sequence[tuple[float, np.ndarray]], a: float) -> np.ndarray:
     """The summaries at ``a``, piecewise linearly between the simulated ``path`` points
     (and along the nearest chord beyond them)."""
+    if len(path) == 1:
+        return path[0][1]
+    (a0, m0), (a1, m1) = _chord(path, a)
+    return m0 + (m1 - m0) * ((a - a0) / (a1 - a0))
+
+
+def _chord(
+    path: Sequence[tuple[float, np.ndarray]], a: float
+) -> tuple[tuple[float, np.ndarray], tuple[float, np.ndarray]]:
+    """The two simulated ``path`` points whose chord holds ``a`` (the nearest beyond
+    them); the path has at least two."""
     pts = sorted(path, key=lambda p: p[0])
-    if len(pts) == 1:
-        return pts[0][1]
     xs = np.array([p[0] for p in pts])
     j = int(np.clip(np.searchsorted(xs, a) - 1, 0, len(pts) - 2))
-    (a0, m0), (a1, m1) = pts[j], pts[j + 1]
-    return m0 + (m1 - m0) * ((a - a0) / (a1 - a0))
+    return pts[j], pts[j + 1]
 
 
 def _fit_path(

@@ -78,6 +78,12 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
         print(doc["explanation"])
         for c in doc["candidates"][:5]:
             print(f"  candidate {c['effect']}: score {c['score']:.2f}")
+        failed = ctx.get("failed_members", [])
+        if failed:
+            print(
+                f"{len(failed)} simulated flight(s) failed and were left out of their "
+                f"ensembles (first: {failed[0]})"
+            )
         print(
             f"verdict: {res.verdict}; {res.simulations} simulated flights in "
             f"{ctx['wall_time_s']:.0f} s; report: {files['html']}"

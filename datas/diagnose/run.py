@@ -164,6 +164,7 @@ def diagnose_flight(
         ],
         "nuisance": asdict(nuisance),
         "seeds": opt.engine().seeds,
+        "failed_members": list(source.failed),
         "wall_time_s": time.perf_counter() - t0,
     }
     return res, context
@@ -212,6 +213,7 @@ def diagnose_paper(
         "flight": "paper: Flight 9, Table 4 (experiment)",
         "conditions": c,
         "notes": list(case.notes),
+        "failed_members": list(source.failed),
         "wall_time_s": time.perf_counter() - t0,
         "caveat": "a table of 24 moments constrains the effects far less than a recording: "
         "several effects move the same moments, so the ranking's runners-up and the "

@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from datas.diagnose.summaries import SummaryConfig, flight_summaries
-from datas.errors import FlightFormatError
+from datas.errors import FlightFormatError, SimulationError
 from datas.flight import Flight, gpst_seconds, read_flight
 from datas.postproc.analysis import FlightAnalysis
 from datas.sim.config import AerostatParams, Effects, SimConfig, WindParams
@@ -314,6 +314,7 @@ class SimSummarySource:
         self.executor = executor
         self.on_member = on_member
         self.members = 0
+        self.failed: list[str] = []  # why each member that failed did
 
     def close(self) -> None:
         self._stack.close()
@@ -343,18 +344,36 @@ class SimSummarySource:
         flat: list[pd.Series] = []
         if self.executor is None:
             for a in args:
-                flat.append(simulate_summaries(*a))
-                self._tick()
+                flat.append(self._member(lambda a=a: simulate_summaries(*a)))
         else:
             futures = [self.executor.submit(simulate_summaries, *a) for a in args]
             for f in futures:
-                flat.append(f.result())
-                self._tick()
+                flat.append(self._member(f.result))
         out, i = [], 0
-        for _, seeds in requests:
-            out.append(flat[i : i + len(seeds)])
+        for settings, seeds in requests:
+            ens = flat[i : i + len(seeds)]
             i += len(seeds)
+            # a member the integrator cannot follow is left out (its summaries all
+            # missing); an ensemble that loses more than a quarter is not one
+            lost = sum(s.empty for s in ens)
+            if 4 * lost > len(ens):
+                raise SimulationError(
+                    f"{lost} of {len(ens)} simulated flights failed at {settings or 'baseline'}"
+                    f": {self.failed[-1]}"
+                )
+            out.append(ens)
         return out
+
+    def _member(self, run: Callable[[], pd.Series]) -> pd.Series:
+        """One member's summaries, or an empty Series where its simulation failed (the
+        reason kept in ``failed``)."""
+        try:
+            return run()
+        except SimulationError as e:
+            self.failed.append(str(e))
+            return pd.Series(dtype=float)
+        finally:
+            self._tick()
 
     def _tick(self) -> None:
         self.members += 1

@@ -359,7 +359,7 @@ class SimSummarySource:
             if 4 * lost > len(ens):
                 raise SimulationError(
                     f"{lost} of {len(ens)} simulated flights failed at {settings or 'baseline'}"
-                    f": {self.failed[-1]}"
+                    f": {self.failed[-1] if self.failed else 'no summaries'}"
                 )
             out.append(ens)
         return out

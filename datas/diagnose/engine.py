@@ -243,6 +243,9 @@ class DiagnosisResult:
     exact: dict[str, float] = field(default_factory=dict)
     found_by_exact: str | None = None
     heldout: dict[str, dict[float, tuple[float, float]]] = field(default_factory=dict)
+    #: per effect fitted but not chosen because its fit stopped at the end of its plausible
+    #: range (no estimate), the parameters there
+    at_range_end: dict[str, dict[str, float]] = field(default_factory=dict)
     simulations: int = 0
 
 
@@ -700,6 +703,12 @@ def run_diagnosis(
             )
             if fit is None:
                 continue
+            if _at_range_end(fit.a, fit.box):
+                # the fit stopped at the end of the effect's plausible range: the data want
+                # more of it than it can give, so the value is no estimate and the effect is
+                # not chosen (--paper's added mass stopped at C_a 2.5, its upper end)
+                result.at_range_end[spec.id] = spec.params(fit.a, spec_base(spec))
+                continue
             a, mean_a = fit.a, fit.mean
             loss_a = st.loss(mean_a)
             # leave one segment out: fit a on the others along the secant, predict held out
@@ -752,6 +761,7 @@ def run_diagnosis(
             break
         spec, a, loss_a, mean_a, held, s_secant, fit = best
         chosen.append((spec, a, mean_a))
+        result.at_range_end.pop(spec.id, None)  # beside the others, within its range
         secants[spec.id] = s_secant
         fits[spec.id] = fit
         current_mean, current_loss = mean_a, loss_a
@@ -898,6 +908,14 @@ def _held_parameter(
     s_perp = s_l - (i_al / i_aa) * s_a
     l_hat = post * float(s_perp @ r) / resid
     return b * b * (post + l_hat * l_hat), (b * math.log(lo / held), b * math.log(hi / held))
+
+
+def _at_range_end(a: float, box: tuple[float, float], tol: float = 0.01) -> bool:
+    """Whether ``a`` lies within ``tol`` of the box's width of an end of ``box`` other than
+    a = 0 (the baseline, where an effect is off rather than at its limit)."""
+    lo, hi = box
+    near = tol * (hi - lo)
+    return any(end != 0.0 and abs(a - end) <= near for end in (lo, hi))
 
 
 def _path_slope(path: Sequence[tuple[float, np.ndarray]], a: float) -> np.ndarray:

@@ -80,6 +80,8 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
             }
             for c in res.chosen
         ],
+        # fitted, but stopped at the end of the plausible range: no estimate, not chosen
+        "at_range_end": [{"effect": e, "params": p} for e, p in res.at_range_end.items()],
         "fit": dict(res.fit),
         "explanation": explanation(res),
         "detection": {
@@ -142,6 +144,20 @@ def _directional(res: DiagnosisResult) -> str:
     )
 
 
+def _at_range_end(res: DiagnosisResult) -> str:
+    """The sentence for effects whose fit stopped at the end of their plausible range."""
+    if not res.at_range_end:
+        return ""
+    parts = [f"{e.replace('_', ' ')} ({_fmt_params(p)})" for e, p in res.at_range_end.items()]
+    many = len(parts) > 1
+    return (
+        f"Fitted, {' and '.join(parts)} stopped at the end of "
+        f"{'their' if many else 'its'} plausible range: the data want more of "
+        f"{'them' if many else 'it'} than is physical, so {'these are' if many else 'this is'} "
+        "no estimate and stands for something no candidate gives; not chosen."
+    )
+
+
 def explanation(res: DiagnosisResult) -> str:
     """The diagnosis in a scientist's words."""
     n = len(res.z)
@@ -166,7 +182,10 @@ def explanation(res: DiagnosisResult) -> str:
     directional = _directional(res)
     if directional:
         text.append(directional)
+    ends = _at_range_end(res)
     if not res.chosen:
+        if ends:
+            text.append(ends)
         best = res.candidates[0] if res.candidates else None
         text.append(
             "None of the candidate effects explains the mismatch in a way that carries over "
@@ -205,6 +224,8 @@ def explanation(res: DiagnosisResult) -> str:
         )
         + "."
     )
+    if ends:
+        text.append(ends)
     for a, b, cos in res.confounded:
         if any(c.effect in (a, b) for c in res.chosen):
             text.append(

@@ -408,3 +408,37 @@ def test_the_stated_uncertainty_allows_for_the_length_scale_the_fit_holds():
         assert hi_end < sigma_w < lo_end or abs(hi_end - sigma_w) < 0.5 * (fitted - sigma_w)
         assert abs(fitted - sigma_w) <= 2 * u, (fitted, u, sigma_w)
         assert res.simulations > 0
+
+
+class ToyWithWeakAddedMass(Toy):
+    """Added mass moves the statistics 0.6 sigma a step, not 3: its whole range (5 steps)
+    is 3 sigma, so a recording beyond it is a mismatch of moderate size."""
+
+    def mean(self, settings) -> np.ndarray:
+        m = super().mean({k: v for k, v in settings.items() if k != "added_mass"})
+        if "added_mass" in settings:
+            spec = EFFECTS["added_mass"]
+            a = spec.coordinate_of(settings["added_mass"]["C_a"])
+            m += 0.6 * (a / spec.step) * np.tile(self.directions["added_mass"], 3) * self.scale
+        return m
+
+
+def test_a_fit_that_stops_at_the_end_of_its_range_is_no_estimate_and_not_chosen():
+    """Gusts, and added mass at C_a 3.5 where its plausible range ends at 2.5: the fit of
+    added mass stops at 2.5 and would lower the loss, but a value at the end of the range
+    says only that the data want more than the effect can give. It is reported as such
+    and not chosen; the gusts are."""
+    toy = ToyWithWeakAddedMass()
+    g, d = EFFECTS["vertical_gusts"], EFFECTS["added_mass"]
+    settings = {g.id: g.params(2.0 * g.step), d.id: d.params(3.0)}
+    assert settings[d.id]["C_a"] > d.value(d.a_bounds[1])  # beyond the range
+    res = run_diagnosis(_recording(toy, settings), toy, CFG)
+    assert [c.effect for c in res.chosen] == ["vertical_gusts"]
+    assert res.at_range_end["added_mass"]["C_a"] == pytest.approx(2.5, abs=0.03)
+    text = explanation(res)
+    assert "added mass (C_a = 2.5) stopped at the end of its plausible range" in text
+    # within the range the same effect is chosen (the rule takes only the end)
+    inside = {g.id: g.params(2.0 * g.step), d.id: d.params(1.5)}
+    res_in = run_diagnosis(_recording(toy, inside), toy, CFG)
+    assert sorted(c.effect for c in res_in.chosen) == ["added_mass", "vertical_gusts"]
+    assert res_in.at_range_end == {}

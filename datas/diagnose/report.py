@@ -148,13 +148,20 @@ def _at_range_end(res: DiagnosisResult) -> str:
     """The sentence for effects whose fit stopped at the end of their plausible range."""
     if not res.at_range_end:
         return ""
-    parts = [f"{e.replace('_', ' ')} ({_fmt_params(p)})" for e, p in res.at_range_end.items()]
-    many = len(parts) > 1
+    names = " and ".join(e.replace("_", " ") for e in res.at_range_end)
+    values = "; ".join(_fmt_params(p) for p in res.at_range_end.values())
+    if len(res.at_range_end) == 1:
+        return (
+            f"{names.capitalize()} was fitted too, but its fit stopped at the end of its "
+            f"plausible range ({values}): the data want more of it than is physical, so the "
+            "value is no estimate and stands for something no candidate gives; it is not "
+            "chosen."
+        )
     return (
-        f"Fitted, {' and '.join(parts)} stopped at the end of "
-        f"{'their' if many else 'its'} plausible range: the data want more of "
-        f"{'them' if many else 'it'} than is physical, so {'these are' if many else 'this is'} "
-        "no estimate and stands for something no candidate gives; not chosen."
+        f"{names.capitalize()} were fitted too, but their fits stopped at the ends of their "
+        f"plausible ranges ({values}): the data want more of them than is physical, so the "
+        "values are no estimates and stand for something no candidate gives; they are not "
+        "chosen."
     )
 
 

@@ -436,7 +436,10 @@ def test_a_fit_that_stops_at_the_end_of_its_range_is_no_estimate_and_not_chosen(
     assert [c.effect for c in res.chosen] == ["vertical_gusts"]
     assert res.at_range_end["added_mass"]["C_a"] == pytest.approx(2.5, abs=0.03)
     text = explanation(res)
-    assert "added mass (C_a = 2.5) stopped at the end of its plausible range" in text
+    assert (
+        "Added mass was fitted too, but its fit stopped at the end of its plausible range "
+        "(C_a = 2.5)" in text
+    )
     # within the range the same effect is chosen (the rule takes only the end)
     inside = {g.id: g.params(2.0 * g.step), d.id: d.params(1.5)}
     res_in = run_diagnosis(_recording(toy, inside), toy, CFG)

@@ -131,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
             "chosen": chosen,
             "uncertainty": {c.effect: c.uncertainty for c in res.chosen},
             "fit": res.fit,
+            "at_range_end": res.at_range_end,
+            "stopped_at_range_end": res.stopped_at_range_end,
             "seconds": time.perf_counter() - t0,
             "top": [c.effect for c in res.candidates[:3]],
         }

@@ -246,6 +246,9 @@ class DiagnosisResult:
     #: per effect fitted but not chosen because its fit stopped at the end of its plausible
     #: range (no estimate), the parameters there
     at_range_end: dict[str, dict[str, float]] = field(default_factory=dict)
+    #: whether the greedy addition stopped because such a fit explained more than any
+    #: effect that could be chosen
+    stopped_at_range_end: bool = False
     simulations: int = 0
 
 
@@ -670,6 +673,7 @@ def run_diagnosis(
             ):
                 break
         best = None
+        end_loss = math.inf  # the least loss of a fit stopped at its range's end
         # rank what is left against the residual of the model so far
         zc_round = st.z(current_mean)
         ranked = []
@@ -702,12 +706,6 @@ def run_diagnosis(
                 fitted_settings,
             )
             if fit is None:
-                continue
-            if _at_range_end(fit.a, fit.box):
-                # the fit stopped at the end of the effect's plausible range: the data want
-                # more of it than it can give, so the value is no estimate and the effect is
-                # not chosen (--paper's added mass stopped at C_a 2.5, its upper end)
-                result.at_range_end[spec.id] = spec.params(fit.a, spec_base(spec))
                 continue
             a, mean_a = fit.a, fit.mean
             loss_a = st.loss(mean_a)
@@ -755,8 +753,22 @@ def run_diagnosis(
                     bounds[spec.id],
                 )
                 improves = improves and abs(a) >= cfg.min_further_z * sa
+            if _at_range_end(a, fit.box):
+                # the fit stopped at the end of the effect's plausible range: the data want
+                # more of it than it can give, so the value is no estimate and the effect is
+                # not chosen (--paper's added mass stopped at C_a 2.5, its upper end)
+                result.at_range_end[spec.id] = spec.params(a, spec_base(spec))
+                if improves and bic_new < bic_old:
+                    end_loss = min(end_loss, loss_a)
+                continue
             if improves and bic_new < bic_old and (best is None or loss_a < best[2]):
                 best = (spec, a, loss_a, mean_a, held, s_secant, fit)
+        if best is not None and end_loss < best[2]:
+            # what would explain most is beyond every candidate's range: another effect
+            # chosen now would fit that with the wrong physics (a toy's added mass at twice
+            # its range: the tether's stiffness and two more were chosen in its place)
+            result.stopped_at_range_end = True
+            break
         if best is None:
             break
         spec, a, loss_a, mean_a, held, s_secant, fit = best

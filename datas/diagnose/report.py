@@ -82,7 +82,7 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
         ],
         # fitted, but stopped at the end of the plausible range: no estimate, not chosen
         "at_range_end": [{"effect": e, "params": p} for e, p in res.at_range_end.items()],
-        "fit": dict(res.fit),
+        "fit": {**res.fit, "stopped_at_range_end": res.stopped_at_range_end},
         "explanation": explanation(res),
         "detection": {
             "loss": res.loss,
@@ -150,19 +150,30 @@ def _at_range_end(res: DiagnosisResult) -> str:
         return ""
     names = " and ".join(e.replace("_", " ") for e in res.at_range_end)
     values = "; ".join(_fmt_params(p) for p in res.at_range_end.values())
+    too = " too" if res.chosen else ""
     if len(res.at_range_end) == 1:
-        return (
-            f"{names.capitalize()} was fitted too, but its fit stopped at the end of its "
+        text = (
+            f"{names.capitalize()} was fitted{too}, but its fit stopped at the end of its "
             f"plausible range ({values}): the data want more of it than is physical, so the "
             "value is no estimate and stands for something no candidate gives; it is not "
             "chosen."
         )
-    return (
-        f"{names.capitalize()} were fitted too, but their fits stopped at the ends of their "
-        f"plausible ranges ({values}): the data want more of them than is physical, so the "
-        "values are no estimates and stand for something no candidate gives; they are not "
-        "chosen."
-    )
+    else:
+        text = (
+            f"{names.capitalize()} were fitted{too}, but their fits stopped at the ends of "
+            f"their plausible ranges ({values}): the data want more of them than is "
+            "physical, so the values are no estimates and stand for something no candidate "
+            "gives; they are not chosen."
+        )
+    if res.stopped_at_range_end:
+        text += (
+            f" {'One of them' if len(res.at_range_end) > 1 else 'It'} explains more than "
+            "any effect that could be chosen"
+            + (" beside the ones above" if res.chosen else "")
+            + ", and another effect would only take up what it stands for with the wrong "
+            "physics, so no further effect is chosen."
+        )
+    return text
 
 
 def explanation(res: DiagnosisResult) -> str:

@@ -445,3 +445,18 @@ def test_a_fit_that_stops_at_the_end_of_its_range_is_no_estimate_and_not_chosen(
     res_in = run_diagnosis(_recording(toy, inside), toy, CFG)
     assert sorted(c.effect for c in res_in.chosen) == ["added_mass", "vertical_gusts"]
     assert res_in.at_range_end == {}
+    assert not res_in.stopped_at_range_end
+
+
+def test_an_effect_at_the_end_of_its_range_alone_leaves_the_mismatch_unexplained():
+    """Only added mass, beyond its range: nothing is chosen, and the report says both that
+    its fit stopped at the end and that no candidate explains the mismatch."""
+    toy = ToyWithWeakAddedMass()
+    d = EFFECTS["added_mass"]
+    res = run_diagnosis(_recording(toy, {d.id: d.params(4.0)}), toy, CFG)
+    assert res.verdict == "mismatch" and res.chosen == []
+    assert set(res.at_range_end) == {"added_mass"}
+    text = explanation(res)
+    assert "Added mass was fitted, but its fit stopped at the end" in text
+    assert "None of the candidate effects explains the mismatch" in text
+    assert res.stopped_at_range_end and "no further effect is chosen" in text

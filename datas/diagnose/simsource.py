@@ -284,6 +284,19 @@ def simulate_summaries(
     return pd.Series(s["value"].to_numpy(), index=s["key"].to_numpy())
 
 
+def _settings_text(settings: dict[str, dict[str, float]]) -> str:
+    """Effect settings in a line: ``added_mass C_a=2.5, ...``, or ``baseline``."""
+    parts = [
+        f"{eid} " + " ".join(f"{k}={v:.4g}" for k, v in params.items())
+        for eid, params in settings.items()
+    ]
+    return ", ".join(parts) or "baseline"
+
+
+def _member_label(settings: dict[str, dict[str, float]], seed: int) -> str:
+    return f"seed {seed} at {_settings_text(settings)}"
+
+
 class SimSummarySource:
     """A :class:`datas.diagnose.engine.SummarySource` backed by the simulator.
 
@@ -342,13 +355,14 @@ class SimSummarySource:
             for s in seeds
         ]
         flat: list[pd.Series] = []
+        labels = [_member_label(a[2], a[3]) for a in args]
         if self.executor is None:
-            for a in args:
-                flat.append(self._member(lambda a=a: simulate_summaries(*a)))
+            for a, label in zip(args, labels, strict=True):
+                flat.append(self._member(lambda a=a: simulate_summaries(*a), label))
         else:
             futures = [self.executor.submit(simulate_summaries, *a) for a in args]
-            for f in futures:
-                flat.append(self._member(f.result))
+            for f, label in zip(futures, labels, strict=True):
+                flat.append(self._member(f.result, label))
         out, i = [], 0
         for settings, seeds in requests:
             ens = flat[i : i + len(seeds)]
@@ -358,19 +372,20 @@ class SimSummarySource:
             lost = sum(s.empty for s in ens)
             if 4 * lost > len(ens):
                 raise SimulationError(
-                    f"{lost} of {len(ens)} simulated flights failed at {settings or 'baseline'}"
-                    f": {self.failed[-1] if self.failed else 'no summaries'}"
+                    f"{lost} of {len(ens)} simulated flights failed at "
+                    f"{_settings_text(settings)}: "
+                    f"{self.failed[-1] if self.failed else 'no summaries'}"
                 )
             out.append(ens)
         return out
 
-    def _member(self, run: Callable[[], pd.Series]) -> pd.Series:
+    def _member(self, run: Callable[[], pd.Series], label: str = "") -> pd.Series:
         """One member's summaries, or an empty Series where its simulation failed (the
-        reason kept in ``failed``)."""
+        reason, after the member's ``label``, kept in ``failed``)."""
         try:
             return run()
         except SimulationError as e:
-            self.failed.append(str(e))
+            self.failed.append(f"{label}: {e}" if label else str(e))
             return pd.Series(dtype=float)
         finally:
             self._tick()

@@ -14,12 +14,12 @@ from datas.sim.output import FlightSpec
 
 @pytest.fixture
 def source(monkeypatch: pytest.MonkeyPatch) -> SimSummarySource:
-    """Members whose seed is in ``bad`` fail as the integrator does; the rest give their
-    seed as their one summary."""
+    """Members with added mass fail as the integrator does where their seed is at most
+    C_a (2.5: seed 2; 3.5: seeds 2 and 3); the rest give their seed as their one summary."""
 
     def fake(cfg, spec, settings, seed, nuisance, summary_cfg):
-        if seed in settings.get("bad", ()):
-            raise SimulationError(f"implicit stage did not converge (seed {seed})")
+        if 1 < seed <= settings.get("added_mass", {}).get("C_a", 0.0):
+            raise SimulationError("implicit stage did not converge at t = 101.0 s")
         return pd.Series({"15m/x/mean_m": float(seed)})
 
     monkeypatch.setattr(simsource, "simulate_summaries", fake)
@@ -27,14 +27,20 @@ def source(monkeypatch: pytest.MonkeyPatch) -> SimSummarySource:
 
 
 def test_a_member_that_fails_is_left_out_and_counted(source: SimSummarySource) -> None:
-    (ens,) = source.summaries_many([({"bad": (2,)}, [1, 2, 3, 4])])
+    (ens,) = source.summaries_many([({"added_mass": {"C_a": 2.5}}, [1, 2, 3, 4])])
     assert [s.get("15m/x/mean_m") for s in ens] == [1.0, None, 3.0, 4.0]
-    assert source.failed == ["implicit stage did not converge (seed 2)"]
+    # the reason names the member: its seed and effect settings
+    assert source.failed == [
+        "seed 2 at added_mass C_a=2.5: implicit stage did not converge at t = 101.0 s"
+    ]
     assert source.members == 4  # the progress counts it too
 
 
 def test_an_ensemble_that_loses_more_than_a_quarter_is_an_error(
     source: SimSummarySource,
 ) -> None:
-    with pytest.raises(SimulationError, match=r"2 of 4 simulated flights failed.*seed 3"):
-        source.summaries_many([({}, [1]), ({"bad": (2, 3)}, [1, 2, 3, 4])])
+    with pytest.raises(
+        SimulationError,
+        match=r"^2 of 4 simulated flights failed at added_mass C_a=3.5: seed 3 at added_mass",
+    ):
+        source.summaries_many([({}, [1]), ({"added_mass": {"C_a": 3.5}}, [1, 2, 3, 4])])

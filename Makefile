@@ -47,15 +47,18 @@ fuzz: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m bench
 
-# The blind harness of the diagnosis (about an hour; not part of make test).
+# The blind harness of the diagnosis (about an hour; not part of make test). Segments of
+# BLIND_MINUTES: 5 keeps it within the hour; 10, the page's flights, takes about 1.5 hours.
+BLIND_MINUTES ?= 5
 blind: $(STAMP)
-	$(BIN)/python -m bench.blind --out out/blind
+	$(BIN)/python -m bench.blind --minutes $(BLIND_MINUTES) --out out/blind
 
 # The same harness on flights written by another program: bench.pageflight, an independent
 # implementation of the baseline page that imports nothing from datas (BLIND_CASES of them).
 BLIND_CASES ?= 22
 blind-foreign: $(STAMP)
-	$(BIN)/python -m bench.blind --generator pageflight --cases $(BLIND_CASES) --out out/blind-foreign
+	$(BIN)/python -m bench.blind --generator pageflight --cases $(BLIND_CASES) \
+		--minutes $(BLIND_MINUTES) --out out/blind-foreign
 
 # Named cases on bench.pageflight's flights (two baselines, five effects), diagnosed --quick.
 foreign: $(STAMP)

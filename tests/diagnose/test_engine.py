@@ -15,7 +15,7 @@ import pytest
 
 from datas.diagnose.effects import EFFECTS
 from datas.diagnose.engine import EngineConfig, _fit_scale, huber, run_diagnosis
-from datas.diagnose.report import explanation
+from datas.diagnose.report import explanation, result_json
 
 SEGMENTS = (15.0, 30.0, 45.0)
 N_STATS = 12
@@ -460,3 +460,6 @@ def test_an_effect_at_the_end_of_its_range_alone_leaves_the_mismatch_unexplained
     assert "Added mass was fitted, but its fit stopped at the end" in text
     assert "None of the candidate effects explains the mismatch" in text
     assert res.stopped_at_range_end and "no further effect is chosen" in text
+    doc = result_json(res)
+    assert [e["effect"] for e in doc["at_range_end"]] == ["added_mass"]
+    assert doc["fit"]["stopped_at_range_end"] is True and doc["chosen"] == []

@@ -169,7 +169,11 @@ def _at_range_end(res: DiagnosisResult) -> str:
         text += (
             f" {'One of them' if len(res.at_range_end) > 1 else 'It'} explains more than "
             "any effect that could be chosen"
-            + (" beside the ones above" if res.chosen else "")
+            + (
+                f" beside the {'one' if len(res.chosen) == 1 else 'ones'} above"
+                if res.chosen
+                else ""
+            )
             + ", and another effect would only take up what it stands for with the wrong "
             "physics, so no further effect is chosen."
         )

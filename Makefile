@@ -48,7 +48,7 @@ bench: $(STAMP)
 	$(BIN)/python -m bench
 
 # The blind harness of the diagnosis (about an hour; not part of make test). Segments of
-# BLIND_MINUTES: 5 keeps it within the hour; 10, the page's flights, takes about 1.5 hours.
+# BLIND_MINUTES: 5 keeps it within the hour; 10, the page's flights, takes about 100 min.
 BLIND_MINUTES ?= 5
 blind: $(STAMP)
 	$(BIN)/python -m bench.blind --minutes $(BLIND_MINUTES) --out out/blind

@@ -293,10 +293,6 @@ def _settings_text(settings: dict[str, dict[str, float]]) -> str:
     return ", ".join(parts) or "baseline"
 
 
-def _member_label(settings: dict[str, dict[str, float]], seed: int) -> str:
-    return f"seed {seed} at {_settings_text(settings)}"
-
-
 class SimSummarySource:
     """A :class:`datas.diagnose.engine.SummarySource` backed by the simulator.
 
@@ -355,14 +351,13 @@ class SimSummarySource:
             for s in seeds
         ]
         flat: list[pd.Series] = []
-        labels = [_member_label(a[2], a[3]) for a in args]
         if self.executor is None:
-            for a, label in zip(args, labels, strict=True):
-                flat.append(self._member(lambda a=a: simulate_summaries(*a), label))
+            for a in args:
+                flat.append(self._member(lambda a=a: simulate_summaries(*a), a[2], a[3]))
         else:
             futures = [self.executor.submit(simulate_summaries, *a) for a in args]
-            for f, label in zip(futures, labels, strict=True):
-                flat.append(self._member(f.result, label))
+            for f, a in zip(futures, args, strict=True):
+                flat.append(self._member(f.result, a[2], a[3]))
         out, i = [], 0
         for settings, seeds in requests:
             ens = flat[i : i + len(seeds)]
@@ -379,13 +374,15 @@ class SimSummarySource:
             out.append(ens)
         return out
 
-    def _member(self, run: Callable[[], pd.Series], label: str = "") -> pd.Series:
+    def _member(
+        self, run: Callable[[], pd.Series], settings: dict[str, dict[str, float]], seed: int
+    ) -> pd.Series:
         """One member's summaries, or an empty Series where its simulation failed (the
-        reason, after the member's ``label``, kept in ``failed``)."""
+        reason, after the member's seed and settings, kept in ``failed``)."""
         try:
             return run()
         except SimulationError as e:
-            self.failed.append(f"{label}: {e}" if label else str(e))
+            self.failed.append(f"seed {seed} at {_settings_text(settings)}: {e}")
             return pd.Series(dtype=float)
         finally:
             self._tick()

@@ -361,13 +361,21 @@ def rhs_parts(t, X, P, W, amp, mode, D, row, F, T, E, Lc, R, wk):
         Scratch; on return T, E, Lc hold each element's tension, direction and length,
         R the rotation, wk the wind at r_D and the lateral force.
     """
+    iA = 6 * (int(P[P_N]) - 1)
+    cf, sf, ct, st = euler_R(X[iA + 3], X[iA + 4], X[iA + 5], R)
+    rhs_rotated(t, X, P, W, amp, mode, D, row, F, T, E, Lc, R, wk, cf, sf, ct, st)
+
+
+@jit
+def rhs_rotated(t, X, P, W, amp, mode, D, row, F, T, E, Lc, R, wk, cf, sf, ct, st):
+    """:func:`rhs_parts` with the rotation R of X's Euler angles already in R (and their
+    cosines and sines cf, sf, ct, st, as :func:`euler_R` returns them)."""
     n = int(P[P_N])
     nf = n - 1
     iA = 6 * nf
     rho = P[P_RHO]
     g = P[P_G]
 
-    cf, sf, ct, st = euler_R(X[iA + 3], X[iA + 4], X[iA + 5], R)
     rcx, rcy, rcz, vcx, vcy, vcz = body_point(X, iA, R, P[P_RTZ])
     rDx, rDy, rDz, vDx, vDy, vDz = body_point(X, iA, R, P[P_RDZ])
 
@@ -499,6 +507,24 @@ def implicit_part(X, P, D, row, F, T, E, Lc, R):
         D[row, i] = 0.0
 
 
+@jit
+def implicit_from_tensions(X, P, D, row, T, E):
+    """:func:`implicit_part` from the tensions T and directions E a tether loop at X left:
+    the internal force on free node i is T_i e_i - T_{i-1} e_{i-1} (element j joins node
+    j to node j + 1), the same sums as the loop's, so the same bits."""
+    nf = int(P[P_N]) - 1
+    iA = 6 * nf
+    inv_m = 1.0 / P[P_MNODE]
+    for i in range(nf):
+        b = 3 * i
+        c = 3 * nf + b
+        for k in range(3):
+            D[row, b + k] = X[c + k]
+            D[row, c + k] = ((0.0 - T[i] * E[i, k]) + T[i + 1] * E[i + 1, k]) * inv_m
+    for i in range(iA, iA + 12):
+        D[row, i] = 0.0
+
+
 # ---- small dense helpers ---------------------------------------------------------------
 @jit
 def inv3(A, out, i):
@@ -604,11 +630,16 @@ def solve_newton(Bm, Dinv, Mm, nf, G, out):
 
 
 @jit
-def solve_stage(Z, Y, gH, P, F, T, E, Lc, R, Bm, Dinv, Mm, S3, G, dlt):
-    """Solve an implicit stage for the free nodes: Y = Z + gH f_I(Y) (aerostat part = Z's).
+def solve_stage(Z, Y, gH, P, F, T, E, Lc, Bm, Dinv, Mm, S3, G, dlt, rc, vc):
+    """Solve an implicit stage for the free nodes: Y = Z + gH f_I(Y) (aerostat part = Z's,
+    so its confluence point ``rc``, ``vc`` (tuples, m and m/s) is Z's).
 
     Newton on the node velocities v with r = Z_r + gH v; the Jacobian factored by
     :func:`build_newton` for the step is reused, and refreshed if convergence is slow.
+    It stops when the correction is below ``NEWTON_TOL``, or when the error left after it,
+    estimated from the contraction rho = |d_k| / |d_(k-1)| of the last two as
+    |d_k| rho / (1 - rho) (Hairer & Wanner, Solving ODEs II, IV.8), is: the correction
+    that would only confirm convergence is not computed.
     Returns the number of iterations, or -1 without convergence.
     """
     n = int(P[P_N])
@@ -617,12 +648,13 @@ def solve_stage(Z, Y, gH, P, F, T, E, Lc, R, Bm, Dinv, Mm, S3, G, dlt):
     N = iA + 12
     for i in range(iA, N):
         Y[i] = Z[i]
-    euler_R(Y[iA + 3], Y[iA + 4], Y[iA + 5], R)
-    rcx, rcy, rcz, vcx, vcy, vcz = body_point(Y, iA, R, P[P_RTZ])
+    rcx, rcy, rcz = rc
+    vcx, vcy, vcz = vc
     c = gH / P[P_MNODE]
     for i in range(3 * nf):
         Y[3 * nf + i] = Z[3 * nf + i]
         Y[i] = Z[i] + gH * Z[3 * nf + i]
+    d_prev = 0.0
     for it in range(NEWTON_MAXIT):
         tether_loop(Y, P, rcx, rcy, rcz, vcx, vcy, vcz, 1.0, 0.0, 2, F, T, E, Lc)
         if it == NEWTON_REFRESH:
@@ -642,8 +674,13 @@ def solve_stage(Z, Y, gH, P, F, T, E, Lc, R, Bm, Dinv, Mm, S3, G, dlt):
                     dmax = abs(d)
         if dmax < NEWTON_TOL:
             return it + 1
+        if it > 0 and dmax < d_prev:
+            rho = dmax / d_prev
+            if dmax * rho < NEWTON_TOL * (1.0 - rho):
+                return it + 1
         if not dmax < 1e30:
             return -1
+        d_prev = dmax
     return -1
 
 
@@ -756,11 +793,13 @@ def imex_step(t, H, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm
     """
     N = X.shape[0]
     nf = int(P[P_N]) - 1
+    iA = 6 * nf
     gH = ARK_GAMMA * H
-    # stage 1 = X; the Newton matrix of the step from X's geometry (left by rhs_parts)
+    # stage 1 = X; the Newton matrix of the step and the implicit part from X's geometry
+    # (the tensions rhs_parts leaves)
     rhs_parts(t, X, P, W, amp, 1, FE, 0, F, T, E, Lc, R, wk)
     build_newton(T, E, Lc, P, gH, Bm, Dinv, Mm, S3)
-    implicit_part(X, P, FI, 0, F, T, E, Lc, R)
+    implicit_from_tensions(X, P, FI, 0, T, E)
     iters = 0
     igH = 1.0 / gH
     for s in range(1, 4):
@@ -769,7 +808,12 @@ def imex_step(t, H, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm
             for j in range(s):
                 acc += H * (ARK_AE[s, j] * FE[j, i] + ARK_AI[s, j] * FI[j, i])
             Z[i] = acc
-        it = solve_stage(Z, Y, gH, P, F, T, E, Lc, R, Bm, Dinv, Mm, S3, G, dlt)
+        # the stage's aerostat is explicit: one rotation serves its solve and its rhs
+        cf, sf, ct, st = euler_R(Z[iA + 3], Z[iA + 4], Z[iA + 5], R)
+        rcx, rcy, rcz, vcx, vcy, vcz = body_point(Z, iA, R, P[P_RTZ])
+        it = solve_stage(
+            Z, Y, gH, P, F, T, E, Lc, Bm, Dinv, Mm, S3, G, dlt, (rcx, rcy, rcz), (vcx, vcy, vcz)
+        )
         if it < 0:
             return -1
         iters += it
@@ -777,7 +821,7 @@ def imex_step(t, H, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm
             FI[s, i] = (Y[i] - Z[i]) * igH
         for i in range(6 * nf, N):
             FI[s, i] = 0.0
-        rhs_parts(t + ARK_C[s] * H, Y, P, W, amp, 1, FE, s, F, T, E, Lc, R, wk)
+        rhs_rotated(t + ARK_C[s] * H, Y, P, W, amp, 1, FE, s, F, T, E, Lc, R, wk, cf, sf, ct, st)
     for i in range(N):
         acc = 0.0
         for j in range(4):

@@ -126,6 +126,7 @@ ARK_B = ARK_AI[3].copy()
 NEWTON_TOL = 1e-7  # m/s, on the node-velocity correction (~1e-6 N in tension)
 NEWTON_MAXIT = 12
 NEWTON_REFRESH = 4  # iterations with the step's frozen Jacobian before refreshing it
+MAX_SUBSTEPS = 8  # a step whose Newton fails is retried as 2, 4, ... up to this many
 
 # status codes of the loops
 ST_OK = 0
@@ -874,7 +875,8 @@ def run_rk4(X, step0, n_steps, dt, steps_per_out, P, W, out, out_nodes, k_out, r
 
 @jit
 def run_imex(X, step0, n_steps, dt, steps_per_out, P, W, out, out_nodes, k_out, ring, rs, info):
-    """As :func:`run_rk4` with :func:`imex_step`; info[2] accumulates Newton iterations."""
+    """As :func:`run_rk4` with :func:`imex_step`; info[2] accumulates Newton iterations,
+    info[3] (where info has it) the steps that had to be split into sub-steps."""
     N = X.shape[0]
     n = int(P[P_N])
     nf = n - 1
@@ -890,19 +892,62 @@ def run_imex(X, step0, n_steps, dt, steps_per_out, P, W, out, out_nodes, k_out, 
     S3 = np.empty((3, 3))
     G = np.empty((m, 3))
     dlt = np.empty((m, 3))
+    X_start = np.empty(N)
     amp = rs[RS_AMP]
     iters = 0.0
     for s in range(n_steps):
         step = step0 + s
         t = step * dt
-        it = imex_step(
-            t, dt, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm, S3, G, dlt
-        )
+        for i in range(N):
+            X_start[i] = X[i]
+        # a step whose implicit stages do not converge (a slack element snapping taut under
+        # a strong gust) is taken again as 2, 4, then 8 equal sub-steps from its start
+        it = -1
+        k = 1
+        while k <= MAX_SUBSTEPS:
+            h = dt / k
+            it = 0
+            for j in range(k):
+                it_j = imex_step(
+                    t + j * h,
+                    h,
+                    X,
+                    P,
+                    W,
+                    amp,
+                    FE,
+                    FI,
+                    Z,
+                    Y,
+                    F,
+                    T,
+                    E,
+                    Lc,
+                    R,
+                    wk,
+                    Bm,
+                    Dinv,
+                    Mm,
+                    S3,
+                    G,
+                    dlt,
+                )
+                if it_j < 0:
+                    it = -1
+                    break
+                it += it_j
+            if it >= 0:
+                break
+            for i in range(N):
+                X[i] = X_start[i]
+            k *= 2
         if it < 0:
             info[0] = t
             info[1] = -1.0
             info[2] += iters
             return ST_NEWTON
+        if k > 1 and info.shape[0] > 3:
+            info[3] += 1.0
         iters += it
         bad = _first_bad(X)
         if bad >= 0:

@@ -93,6 +93,9 @@ class SegmentResult:
     anemometers : AnemometerRaw
     newton_iterations : float
         Mean Newton iterations per IMEX step (0 for RK4).
+    split_steps : int
+        IMEX steps whose implicit stages did not converge and were taken again as 2, 4 or
+        8 sub-steps (0 for RK4).
     wall_time_s : float
     """
 
@@ -121,6 +124,7 @@ class SegmentResult:
     wind_dt_s: float
     anemometers: AnemometerRaw
     newton_iterations: float
+    split_steps: int
     wall_time_s: float
 
 
@@ -226,7 +230,7 @@ def simulate_segment(
     nwin = max(1, int(round(res.window_s / T_out)))
     ring = np.zeros(nwin)
     rs = np.zeros(kn.RS_SIZE)
-    info = np.zeros(3)
+    info = np.zeros(4)
     X = X0.copy()
     if X_start is not None:
         X = np.array(X_start, dtype=np.float64)
@@ -280,6 +284,7 @@ def simulate_segment(
         wind_dt_s=dtw,
         anemometers=anem,
         newton_iterations=float(info[2]) / n_steps if config.scheme == "imex" else 0.0,
+        split_steps=int(info[3]),
         wall_time_s=time.perf_counter() - wall0,
     )
 
@@ -301,5 +306,6 @@ def _failure(st: int, info: FloatArray, res: Resolved, scheme: str, dt: float) -
             f"scheme {scheme}, dt = {dt:.3g} s"
         )
     return SimulationError(
-        f"implicit stage did not converge at t = {t:.4f} s, L = {res.L} m, dt = {dt:.3g} s"
+        f"implicit stage did not converge at t = {t:.4f} s, L = {res.L} m, dt = {dt:.3g} s "
+        f"(nor in {kn.MAX_SUBSTEPS} sub-steps)"
     )

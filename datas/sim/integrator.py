@@ -445,14 +445,19 @@ def imex_step(res: Resolved) -> float:
     The explicit part's stiffest motion is the aerostat's confluence point on the top
     element: an effective mass ``m_c = 1 / (1 / m_e + r_T^2 / Ixx)`` on the spring ``EA / l0``,
     ``omega_T = sqrt(EA / (l0 m_c))`` (156 rad/s at 15 m, 90 rad/s at 45 m for Flight 9). The
-    step is ``H = 0.5 / omega_T`` (the scheme was seen to go unstable near
+    step is ``H = 0.75 / omega_T`` (the scheme was seen to go unstable near
     ``H omega_T = 1.5`` at 15 m), capped at 50 steps per period of the tether's axial mode
-    ``omega_axial = sqrt(EA / (L m_e))`` and at 5 ms (a tenth of the wind's 0.05 s step).
+    ``omega_axial = sqrt(EA / (L m_e))`` and at 7.5 ms (0.15 of the wind's 0.05 s step).
+
+    Against RK4 at 0.6 of its stable step, on the same 6 members of a 3 x 5 min Flight 9
+    flight, no diagnosis statistic moves by more than 0.07 of its across-member standard
+    deviation (the tension's 1-2.4 Hz band power at 30 m; 0.022 at ``H = 0.5 / omega_T``,
+    which took 1.37 times as long).
     """
     m_c = 1.0 / (1.0 / res.m_e + res.r_Tz**2 / res.Ixx)
     omega_T = math.sqrt(res.EA / res.l0 / m_c)
     omega_axial = math.sqrt(res.EA / (res.L * res.m_e))
-    return min(0.5 / omega_T, 2 * math.pi / omega_axial / 50.0, 5e-3)
+    return min(0.75 / omega_T, 2 * math.pi / omega_axial / 50.0, 7.5e-3)
 
 
 def choose_step(config: SimConfig, res: Resolved, output_interval_s: float) -> tuple[float, int]:

@@ -18,13 +18,16 @@ from datas.sim.run import _failure
 
 
 def test_rk4_and_imex_agree_on_the_same_case():
-    """30 s at 15 m, same seed: trajectories agree to a few mm, tension to 0.1 N."""
+    """30 s at 15 m, same seed: trajectories agree to a few mm, tension to 0.15 N (0.04 N
+    RMS, a fifth of the load cell's noise; at H = 0.5 / omega_T it was 0.07 N and 0.02 N)."""
     a = simulate_segment(SimConfig(scheme="imex"), 15.0, 30.0, seed=7)
     b = simulate_segment(SimConfig(scheme="rk4"), 15.0, 30.0, seed=7)
     assert a.dt_s > 50 * b.dt_s  # the point of the fast scheme
     assert np.max(np.abs(a.cg_m - b.cg_m)) < 1e-4
     assert np.max(np.abs(a.euler_rad - b.euler_rad)) < 1e-4
-    assert np.max(np.abs(a.tension_top_n - b.tension_top_n)) < 0.1
+    dT = a.tension_top_n - b.tension_top_n
+    assert np.max(np.abs(dT)) < 0.15
+    assert np.sqrt(np.mean(dT**2)) < 0.05
     assert np.std(a.tension_top_n) > 1.0  # not a trivial case
 
 

@@ -128,3 +128,22 @@ def test_x_start_checked():
 def test_n_elements_other_than_ten():
     r = simulate_segment(SimConfig(tether=TetherParams(n=5)), 30.0, 10.0, seed=0)
     assert r.X0.size == 36 and np.all(np.isfinite(r.cg_m))
+
+
+def test_a_step_whose_newton_fails_is_taken_again_in_sub_steps():
+    """A strong lateral force (gain 5) on a 15 m tether (an ensemble member of a blind case):
+    some steps' implicit stages do not converge at the full step (before the retry this run
+    failed at t = 268.5 s); each is taken again as sub-steps and the run goes on."""
+    from dataclasses import replace
+
+    from datas.sim.config import WindParams
+    from datas.sim.effect_names import effects_from_page_params
+
+    wind = WindParams(U_ref=4.482083292272399, I=0.21415923727714561, m=0.0843409236129021)
+    cfg = replace(
+        SimConfig(wind=wind), effects=effects_from_page_params({"lateral_forcing": {"gain": 5.0}})
+    )
+    r = simulate_segment(cfg, 15.0, 420.0, seed=2989689681)
+    assert r.split_steps > 0
+    assert np.all(np.isfinite(r.cg_m)) and r.t_s[-1] == pytest.approx(420.0)
+    assert np.all(r.tension_top_n >= 0.0)

@@ -497,15 +497,7 @@ def implicit_part(X, P, D, row, F, T, E, Lc, R):
     euler_R(X[iA + 3], X[iA + 4], X[iA + 5], R)
     rcx, rcy, rcz, vcx, vcy, vcz = body_point(X, iA, R, P[P_RTZ])
     tether_loop(X, P, rcx, rcy, rcz, vcx, vcy, vcz, 1.0, 0.0, 2, F, T, E, Lc)
-    inv_m = 1.0 / P[P_MNODE]
-    for i in range(nf):
-        b = 3 * i
-        c = 3 * nf + b
-        for k in range(3):
-            D[row, b + k] = X[c + k]
-            D[row, c + k] = F[i + 1, k] * inv_m
-    for i in range(iA, iA + 12):
-        D[row, i] = 0.0
+    implicit_from_tensions(X, P, D, row, T, E)
 
 
 @jit

@@ -824,6 +824,52 @@ def imex_step(t, H, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm
 
 
 @jit
+def imex_substeps(t, dt, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm, S3, G, dlt):
+    """The step from t taken again as 2, 4, ... ``MAX_SUBSTEPS`` equal sub-steps, each try
+    from the step's start X (a step whose implicit stages do not converge: a slack element
+    snapping taut under a strong gust). Returns Newton iterations, or -1 (X at the start)."""
+    X_start = X.copy()
+    k = 2
+    while k <= MAX_SUBSTEPS:
+        h = dt / k
+        it = 0
+        for j in range(k):
+            it_j = imex_step(
+                t + j * h,
+                h,
+                X,
+                P,
+                W,
+                amp,
+                FE,
+                FI,
+                Z,
+                Y,
+                F,
+                T,
+                E,
+                Lc,
+                R,
+                wk,
+                Bm,
+                Dinv,
+                Mm,
+                S3,
+                G,
+                dlt,
+            )
+            if it_j < 0:
+                it = -1
+                break
+            it += it_j
+        if it >= 0:
+            return it
+        X[:] = X_start
+        k *= 2
+    return -1
+
+
+@jit
 def _scratch(n, N):
     F = np.empty((n + 1, 3))
     T = np.empty(n)
@@ -884,61 +930,25 @@ def run_imex(X, step0, n_steps, dt, steps_per_out, P, W, out, out_nodes, k_out, 
     S3 = np.empty((3, 3))
     G = np.empty((m, 3))
     dlt = np.empty((m, 3))
-    X_start = np.empty(N)
     amp = rs[RS_AMP]
     iters = 0.0
     for s in range(n_steps):
         step = step0 + s
         t = step * dt
-        for i in range(N):
-            X_start[i] = X[i]
-        # a step whose implicit stages do not converge (a slack element snapping taut under
-        # a strong gust) is taken again as 2, 4, then 8 equal sub-steps from its start
-        it = -1
-        k = 1
-        while k <= MAX_SUBSTEPS:
-            h = dt / k
-            it = 0
-            for j in range(k):
-                it_j = imex_step(
-                    t + j * h,
-                    h,
-                    X,
-                    P,
-                    W,
-                    amp,
-                    FE,
-                    FI,
-                    Z,
-                    Y,
-                    F,
-                    T,
-                    E,
-                    Lc,
-                    R,
-                    wk,
-                    Bm,
-                    Dinv,
-                    Mm,
-                    S3,
-                    G,
-                    dlt,
-                )
-                if it_j < 0:
-                    it = -1
-                    break
-                it += it_j
-            if it >= 0:
-                break
-            for i in range(N):
-                X[i] = X_start[i]
-            k *= 2
+        it = imex_step(
+            t, dt, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm, S3, G, dlt
+        )
+        split = it < 0
+        if split:  # a failed step leaves X at its start
+            it = imex_substeps(
+                t, dt, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm, S3, G, dlt
+            )
         if it < 0:
             info[0] = t
             info[1] = -1.0
             info[2] += iters
             return ST_NEWTON
-        if k > 1 and info.shape[0] > 3:
+        if split and info.shape[0] > 3:
             info[3] += 1.0
         iters += it
         bad = _first_bad(X)

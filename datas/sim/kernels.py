@@ -65,6 +65,7 @@ P_OMN = 26  # omega_n of the lateral force, rad/s (eq. 5)
 P_FMAX = 27  # gain * F_max, N
 P_F0C = 28  # gain * 2 sqrt(2) m_e zeta_y omega_n^2: F_0 = P_F0C * y_rms, N/m
 P_LATON = 29  # 1.0 if the lateral force is on
+P_HRK4 = 30  # RK4's step (s) for an IMEX step that fails in sub-steps too (0: none)
 P_SIZE = 32
 
 # ---- columns of the recorded output -----------------------------------------------------
@@ -127,6 +128,7 @@ NEWTON_TOL = 1e-7  # m/s, on the node-velocity correction (~1e-6 N in tension)
 NEWTON_MAXIT = 12
 NEWTON_REFRESH = 4  # iterations with the step's frozen Jacobian before refreshing it
 MAX_SUBSTEPS = 8  # a step whose Newton fails is retried as 2, 4, ... up to this many
+# (and then, where P[P_HRK4] > 0, by RK4 at that step: the page's own scheme)
 
 # status codes of the loops
 ST_OK = 0
@@ -870,6 +872,25 @@ def imex_substeps(t, dt, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Din
 
 
 @jit
+def rk4_substeps(t, dt, X, P, W, amp, Kb, Xt, F, T, E, Lc, R, wk):
+    """The step from t by RK4 at ``P[P_HRK4]`` or less (the explicit scheme at its stable
+    step needs no Newton: where a slack element snaps taut, the stage equations of the
+    implicit one may have no solution). Returns True, or False (X at the start) where there
+    is no such step or the state is no longer finite."""
+    if P[P_HRK4] <= 0.0:
+        return False
+    X_start = X.copy()
+    k = int(math.ceil(dt / P[P_HRK4] - 1e-9))
+    h = dt / k
+    for j in range(k):
+        rk4_step(t + j * h, h, X, P, W, amp, Kb, Xt, F, T, E, Lc, R, wk)
+    if _first_bad(X) >= 0:
+        X[:] = X_start
+        return False
+    return True
+
+
+@jit
 def _scratch(n, N):
     F = np.empty((n + 1, 3))
     T = np.empty(n)
@@ -914,7 +935,8 @@ def run_rk4(X, step0, n_steps, dt, steps_per_out, P, W, out, out_nodes, k_out, r
 @jit
 def run_imex(X, step0, n_steps, dt, steps_per_out, P, W, out, out_nodes, k_out, ring, rs, info):
     """As :func:`run_rk4` with :func:`imex_step`; info[2] accumulates Newton iterations,
-    info[3] (where info has it) the steps that had to be split into sub-steps."""
+    info[3] (where info has it) the steps that had to be split into sub-steps, info[4] those
+    of them that RK4 took (:func:`rk4_substeps`)."""
     N = X.shape[0]
     n = int(P[P_N])
     nf = n - 1
@@ -943,6 +965,10 @@ def run_imex(X, step0, n_steps, dt, steps_per_out, P, W, out, out_nodes, k_out, 
             it = imex_substeps(
                 t, dt, X, P, W, amp, FE, FI, Z, Y, F, T, E, Lc, R, wk, Bm, Dinv, Mm, S3, G, dlt
             )
+        if it < 0 and rk4_substeps(t, dt, X, P, W, amp, FE, Z, F, T, E, Lc, R, wk):
+            it = 0
+            if info.shape[0] > 4:
+                info[4] += 1.0
         if it < 0:
             info[0] = t
             info[1] = -1.0

@@ -27,6 +27,7 @@ from datas.sim.integrator import (
     choose_step,
     create_time_scheme,
     lateral_coefficients,
+    rk4_stable_step,
     static_equilibrium,
 )
 
@@ -96,6 +97,9 @@ class SegmentResult:
     split_steps : int
         IMEX steps whose implicit stages did not converge and were taken again as 2, 4 or
         8 sub-steps (0 for RK4).
+    rk4_steps : int
+        Those of them that did not converge in sub-steps either and were taken by RK4 at
+        ``rk4_step_fraction`` of its stable step.
     wall_time_s : float
     """
 
@@ -125,6 +129,7 @@ class SegmentResult:
     anemometers: AnemometerRaw
     newton_iterations: float
     split_steps: int
+    rk4_steps: int
     wall_time_s: float
 
 
@@ -218,6 +223,8 @@ def simulate_segment(
     lat = lateral_coefficients(res, z_a)
     W = wind_inputs(res, z_a, duration_s, dtw, streams, beta, turb)
     model = Model(res, W, dtw, lat)
+    # the step of last resort of an IMEX step that fails in sub-steps too
+    model.P[kn.P_HRK4] = config.rk4_step_fraction * rk4_stable_step(res)
 
     # step and output
     T_out = 1.0 / config.output_rate_hz
@@ -230,7 +237,7 @@ def simulate_segment(
     nwin = max(1, int(round(res.window_s / T_out)))
     ring = np.zeros(nwin)
     rs = np.zeros(kn.RS_SIZE)
-    info = np.zeros(4)
+    info = np.zeros(5)
     X = X0.copy()
     if X_start is not None:
         X = np.array(X_start, dtype=np.float64)
@@ -285,6 +292,7 @@ def simulate_segment(
         anemometers=anem,
         newton_iterations=float(info[2]) / n_steps if config.scheme == "imex" else 0.0,
         split_steps=int(info[3]),
+        rk4_steps=int(info[4]),
         wall_time_s=time.perf_counter() - wall0,
     )
 
@@ -307,5 +315,5 @@ def _failure(st: int, info: FloatArray, res: Resolved, scheme: str, dt: float) -
         )
     return SimulationError(
         f"implicit stage did not converge at t = {t:.4f} s, L = {res.L} m, dt = {dt:.3g} s "
-        f"(nor in {kn.MAX_SUBSTEPS} sub-steps)"
+        f"(nor in {kn.MAX_SUBSTEPS} sub-steps, nor by RK4 at its stable step)"
     )

@@ -147,3 +147,25 @@ def test_a_step_whose_newton_fails_is_taken_again_in_sub_steps():
     assert r.split_steps > 0
     assert np.all(np.isfinite(r.cg_m)) and r.t_s[-1] == pytest.approx(420.0)
     assert np.all(r.tension_top_n >= 0.0)
+
+
+def test_a_step_that_fails_in_sub_steps_too_is_taken_by_rk4():
+    """A 15 m member of a diagnosis under strong vertical gusts (sigma_w 1.835 m/s): the
+    tether goes slack but for its top element, which the page's tension snaps from 0 to
+    BA d(eps)/dt as it comes taut; some steps' implicit stages have no solution even at an
+    eighth of the step (before the RK4 fallback this run failed at t = 268.8 s). RK4 at 0.6
+    of its stable step takes those steps; the whole run (RK4 alone: tension SD 46.26 N over
+    t >= 120 s, z within 0.1 mm of this run's) goes on."""
+    from dataclasses import replace
+
+    from datas.sim.config import WindParams
+    from datas.sim.effect_names import effects_from_page_params
+
+    wind = WindParams(U_ref=4.599991265610474, I=0.2181535968402262, m=0.16890021781599746)
+    gusts = effects_from_page_params({"vertical_gusts": {"sigma_w": 1.835, "L_w": 20.0}})
+    cfg = replace(SimConfig(wind=wind), effects=gusts)
+    r = simulate_segment(cfg, 15.0, 420.0, seed=1357972451, flight_seed=1006)
+    assert r.rk4_steps > 0 and r.split_steps >= r.rk4_steps
+    assert np.all(np.isfinite(r.cg_m)) and r.t_s[-1] == pytest.approx(420.0)
+    assert np.all(r.tension_top_n >= 0.0)
+    assert np.std(r.tension_top_n[r.t_s >= 120.0]) == pytest.approx(46.26, rel=0.01)

@@ -15,7 +15,11 @@ secret defaults to the environment's DATAS_BLIND_SEED or a fixed value; the case
 are written to ``truth.json`` only after the diagnoses. With ``--generator pageflight`` the
 case flights come from :mod:`bench.pageflight`, an independent implementation of the
 baseline page (the same draws, another program's files). ``--only`` diagnoses a subset of
-the same run's cases (to re-check some after a change).
+the same run's cases (to re-check some after a change). ``--flights-only`` writes the case
+flights and stops; ``--reuse-flights`` then diagnoses them as they are (a manifest in
+``--out`` checks that they are the flights this secret, generator and segment length make):
+the slow independent generator can run apart from the diagnoses, and a changed diagnosis
+can be judged on the same files.
 """
 
 from __future__ import annotations
@@ -98,6 +102,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--summary", type=Path, metavar="TRUTH_JSON", help="print the figures of a finished run"
     )
+    ap.add_argument("--flights-only", action="store_true", help="write the case flights, stop")
+    ap.add_argument(
+        "--reuse-flights",
+        action="store_true",
+        help="diagnose the case flights --flights-only wrote in --out (same secret, generator, "
+        "minutes) instead of writing them again",
+    )
     args = ap.parse_args(argv)
     if args.summary is not None:  # the figures of a finished run, again
         records = json.loads(args.summary.read_text())
@@ -107,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     cases = draw_cases(rng, args.cases)
     args.out.mkdir(parents=True, exist_ok=True)
     spec = FlightSpec(segment_s=args.minutes * 60.0, name="blind case", truth_rate_hz=0.0)
+    made_by = {"seed": args.seed, "generator": args.generator, "minutes": args.minutes}
     records = []
     t_all = time.perf_counter()
     for i, truth in enumerate(cases):
@@ -114,13 +126,29 @@ def main(argv: list[str] | None = None) -> int:
         seed = int(rng.integers(1 << 30))
         if args.only is not None and i not in args.only:
             continue
-        if args.generator == "pageflight":
-            from bench.pageflight import write_page_flight
-
-            write_page_flight(path, minutes=args.minutes, seed=seed, effects=truth)
+        manifest = path.with_suffix(".made.json")  # who wrote the case's flight, how
+        if args.reuse_flights:
+            written = json.loads(manifest.read_text()) if manifest.exists() else None
+            if written != dict(made_by, case=i) or not path.exists():
+                print(
+                    f"blind: {path}: expected the flight --flights-only writes with {made_by}, "
+                    f"found {'no flight' if not path.exists() else written}",
+                    file=sys.stderr,
+                )
+                return 2
         else:
-            cfg = SimConfig(effects=effects_from_settings(truth))
-            write_flight(path, simulate_flight(cfg, spec, seed), notes="", truth=False)
+            manifest.unlink(missing_ok=True)
+            if args.generator == "pageflight":
+                from bench.pageflight import write_page_flight
+
+                write_page_flight(path, minutes=args.minutes, seed=seed, effects=truth)
+            else:
+                cfg = SimConfig(effects=effects_from_settings(truth))
+                write_flight(path, simulate_flight(cfg, spec, seed), notes="", truth=False)
+            manifest.write_text(json.dumps(dict(made_by, case=i)) + "\n")
+        if args.flights_only:
+            print(f"case {i:2d}: written ({path})", flush=True)
+            continue
         t0 = time.perf_counter()
         res, ctx = diagnose_flight(path, DiagnoseOptions(seeds=args.seeds, workers=args.workers))
         chosen = {c.effect: c.params for c in res.chosen}
@@ -143,6 +171,8 @@ def main(argv: list[str] | None = None) -> int:
             f" {rec['seconds']:5.0f} s",
             flush=True,
         )
+    if args.flights_only:
+        return 0
     (args.out / "truth.json").write_text(json.dumps(records, indent=2, default=float) + "\n")
     _summary(records, time.perf_counter() - t_all)
     return 0

@@ -46,3 +46,23 @@ def test_the_summary_scores_names_parameters_coverage_and_false_alarms(capsys):
     assert "truth within 2 stated uncertainties of the fit: 1/2" in out
     assert "false alarms on none: 1/2" in out
     assert "added_mass                 -> none" in out
+
+
+def test_flights_written_apart_are_diagnosed_only_as_written(tmp_path, capsys):
+    """--flights-only writes a case's flight and a note of what wrote it; --reuse-flights
+    refuses a flight that another secret or segment length wrote, naming the file."""
+    from bench.blind import main
+
+    out = tmp_path / "blind"
+    argv = ["--cases", "1", "--minutes", "0.1", "--out", str(out)]
+    assert main(argv + ["--flights-only"]) == 0
+    assert (out / "case00.mcap").stat().st_size > 0
+    made = (out / "case00.made.json").read_text()
+    assert '"minutes": 0.1' in made and '"generator": "datas"' in made
+    capsys.readouterr()
+    assert main(["--cases", "1", "--minutes", "0.2", "--out", str(out), "--reuse-flights"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "case00.mcap" in err and "'minutes': 0.2" in err
+    (out / "case00.mcap").unlink()
+    assert main(argv + ["--reuse-flights"]) == 2
+    assert "no flight" in capsys.readouterr().err

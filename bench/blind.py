@@ -162,13 +162,14 @@ def main(argv: list[str] | None = None) -> int:
             "at_range_end": res.at_range_end,
             "stopped_at_range_end": res.stopped_at_range_end,
             "seconds": time.perf_counter() - t0,
+            "simulations": res.simulations,
             "top": [c.effect for c in res.candidates[:3]],
         }
         records.append(rec)
         named = sorted(chosen) or ["none"]
         print(
             f"case {i:2d}: {', '.join(sorted(truth)) or 'none':45s} -> {', '.join(named):45s}"
-            f" {rec['seconds']:5.0f} s",
+            f" {rec['seconds']:5.0f} s, {rec['simulations']:3d} flights",
             flush=True,
         )
     if args.flights_only:
@@ -244,7 +245,11 @@ def _summary(records: list[dict], wall_s: float) -> None:
             f"held-out loss reduction: median {100 * float(np.median(held)):.0f} % over "
             f"{len(held)} fitted cases"
         )
-    print(f"wall time: {wall_s / 60:.1f} min for {len(records)} cases")
+    sims = sum(r.get("simulations", 0) for r in records)
+    print(
+        f"wall time: {wall_s / 60:.1f} min for {len(records)} cases"
+        + (f" ({sims} simulated flights)" if sims else "")
+    )
 
 
 if __name__ == "__main__":

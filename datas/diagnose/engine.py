@@ -250,6 +250,13 @@ class DiagnosisResult:
     #: effect that could be chosen
     stopped_at_range_end: bool = False
     simulations: int = 0
+    #: every effect fitted, round by round: ``round``, ``effect``, ``params``, ``loss`` (of
+    #: the flight with it), ``heldout_gains`` (per segment left out, the share of its loss
+    #: removed), ``bic`` and ``bic_before``, ``change_z`` (a further effect's change from
+    #: its baseline in its stated uncertainties, else null) and ``outcome``: "chosen", or
+    #: why not ("held-out", "bic", "change within its uncertainty", "range end", "another
+    #: explains more")
+    considered: list[dict[str, object]] = field(default_factory=list)
 
 
 class _Stats:
@@ -740,6 +747,7 @@ def run_diagnosis(
             # a further effect must also stand out of its own fit's sampling error: its
             # change from the baseline beyond min_further_z stated uncertainties (an
             # intensity ratio of 1.13 +- 0.10 beside a real tether stiffness is not)
+            change_z = None
             if chosen:
                 sa = _uncertainty(
                     spec,
@@ -752,7 +760,31 @@ def run_diagnosis(
                     cfg,
                     bounds[spec.id],
                 )
-                improves = improves and abs(a) >= cfg.min_further_z * sa
+                change_z = abs(a) / sa if sa > 0 else math.inf
+            record = {
+                "round": round_ + 1,
+                "effect": spec.id,
+                "params": spec.params(a, spec_base(spec)),
+                "loss": loss_a,
+                "heldout_gains": {h: g for h, g in zip(held, gains, strict=True)},
+                "bic": bic_new,
+                "bic_before": bic_old,
+                "change_z": change_z,
+                "outcome": (
+                    "range end"
+                    if _at_range_end(a, fit.box)
+                    else "held-out"
+                    if not improves
+                    else "change within its uncertainty"
+                    if change_z is not None and change_z < cfg.min_further_z
+                    else "bic"
+                    if bic_new >= bic_old
+                    else "candidate"
+                ),
+            }
+            result.considered.append(record)
+            if change_z is not None:
+                improves = improves and change_z >= cfg.min_further_z
             if _at_range_end(a, fit.box):
                 # the fit stopped at the end of the effect's plausible range: the data want
                 # more of it than it can give, so the value is no estimate and the effect is
@@ -763,15 +795,22 @@ def run_diagnosis(
                 continue
             if improves and bic_new < bic_old and (best is None or loss_a < best[2]):
                 best = (spec, a, loss_a, mean_a, held, s_secant, fit)
+        this_round = [c for c in result.considered if c["round"] == round_ + 1]
         if best is not None and end_loss < best[2]:
             # what would explain most is beyond every candidate's range: another effect
             # chosen now would fit that with the wrong physics (a toy's added mass at twice
             # its range: the tether's stiffness and two more were chosen in its place)
             result.stopped_at_range_end = True
+            for c in this_round:
+                if c["outcome"] == "candidate":
+                    c["outcome"] = "a fit at its range end explains more"
             break
         if best is None:
             break
         spec, a, loss_a, mean_a, held, s_secant, fit = best
+        for c in this_round:
+            if c["outcome"] == "candidate":
+                c["outcome"] = "chosen" if c["effect"] == spec.id else "another explains more"
         chosen.append((spec, a, mean_a))
         result.at_range_end.pop(spec.id, None)  # beside the others, within its range
         secants[spec.id] = s_secant

@@ -99,11 +99,24 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
             "directional": {e: _finite_or_null(t) for e, t in res.directional.items()},
         },
         "confounded": [{"effects": [a, b], "signature_cosine": c} for a, b, c in res.confounded],
+        # every effect fitted, round by round, and why it was or was not chosen
+        "considered": [_considered(c) for c in res.considered],
         "simulations": res.simulations,
     }
     if context:
         doc["context"] = dict(context)
     return doc
+
+
+def _considered(c: Mapping[str, Any]) -> dict[str, Any]:
+    """One fitted effect of :attr:`DiagnosisResult.considered`, for JSON."""
+    z = c["change_z"]
+    return {
+        **{k: c[k] for k in ("round", "effect", "params", "loss", "bic", "bic_before")},
+        "heldout_gains": [{"segment_m": h, "gain": g} for h, g in c["heldout_gains"].items()],
+        "change_z": z if z is None or math.isfinite(z) else None,
+        "outcome": c["outcome"],
+    }
 
 
 def _finite_or_null(d: Mapping[str, float]) -> dict[str, float | None]:
@@ -341,6 +354,21 @@ def write_diagnosis_report(
         ]
         for c in res.candidates:
             md.append(f"| {c.effect} | {c.score:.2f} | {_fmt_params(c.params)} |")
+        md.append("")
+    if res.considered:
+        md += [
+            "## Effects fitted, and why each was or was not chosen",
+            "",
+            "| round | effect | fitted | loss | held-out gain by segment | BIC (before) "
+            "| outcome |",
+            "|---:|---|---|---:|---|---:|---|",
+        ]
+        for c in res.considered:
+            folds = ", ".join(f"{h:g} m {100 * g:+.0f} %" for h, g in c["heldout_gains"].items())
+            md.append(
+                f"| {c['round']} | {c['effect']} | {_fmt_params(c['params'])} | {c['loss']:.0f} "
+                f"| {folds} | {c['bic']:.0f} ({c['bic_before']:.0f}) | {c['outcome']} |"
+            )
         md.append("")
     md += ["## Plots", ""] + [f"![{cap}]({p.name})" for p, cap in plots]
     (out_dir / "report.md").write_text("\n".join(md) + "\n")

@@ -7,6 +7,7 @@ linear in the effect's coordinate, plus noise fixed by the seed (common random n
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -15,7 +16,7 @@ import pytest
 
 from datas.diagnose.effects import EFFECTS
 from datas.diagnose.engine import EngineConfig, _fit_scale, huber, run_diagnosis
-from datas.diagnose.report import explanation, result_json
+from datas.diagnose.report import explanation, result_json, write_diagnosis_report
 
 SEGMENTS = (15.0, 30.0, 45.0)
 N_STATS = 12
@@ -114,7 +115,7 @@ def test_a_fudge_in_one_segment_is_not_chosen():
     assert {m.segment_m for m in res.mismatches} == {15.0}
 
 
-def test_a_second_effect_that_two_segments_show_and_the_third_refutes_is_not_chosen():
+def test_a_second_effect_that_two_segments_show_and_the_third_refutes_is_not_chosen(tmp_path):
     """Gusts everywhere, and added mass in the 15 m and 30 m segments with 0.4 of it at
     45 m: fitted on the first two, the 45 m segment, left out, is predicted worse. A first
     effect may miss one segment (the detection found a mismatch it answers); a second one
@@ -130,6 +131,15 @@ def test_a_second_effect_that_two_segments_show_and_the_third_refutes_is_not_cho
     assert [c.effect for c in res.chosen] == ["vertical_gusts"]
     folds = {h: (b - a) / b for h, (b, a) in res.heldout[am.id].items()}
     assert folds[15.0] > 0.05 and folds[30.0] > 0.05 and folds[45.0] < 0.05
+    # the record of what was fitted says why
+    outcome = {(c["round"], c["effect"]): c["outcome"] for c in res.considered}
+    assert outcome[(1, "vertical_gusts")] == "chosen"
+    assert outcome[(2, "added_mass")] == "held-out"
+    am_2 = next(c for c in res.considered if c["effect"] == "added_mass" and c["round"] == 2)
+    assert am_2["heldout_gains"][45.0] == pytest.approx(folds[45.0])
+    md = write_diagnosis_report(res, tmp_path)["md"].read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| 2 | added_mass |"))
+    assert f"45 m {100 * folds[45.0]:+.0f} %" in row and row.endswith("| held-out |")
 
 
 def test_a_fit_never_takes_the_shear_exponent_below_zero():
@@ -247,6 +257,12 @@ def test_a_further_effect_must_stand_out_of_its_own_uncertainty():
     strict = run_diagnosis(r, toy, replace(CFG, min_further_z=1.5 * z))
     assert [c.effect for c in strict.chosen] == [first.effect]
     assert all((b - a) / b > 0.05 for b, a in strict.heldout[further.effect].values())
+    rec = {c["effect"]: c for c in res.considered if c["outcome"] == "chosen"}
+    assert set(rec) == {first.effect, further.effect}
+    assert rec[first.effect]["change_z"] is None  # asked of a further effect only
+    assert rec[further.effect]["change_z"] == pytest.approx(z, rel=0.02)
+    why = [c["outcome"] for c in strict.considered if c["effect"] == further.effect]
+    assert why[-1] == "change within its uncertainty"
 
 
 class ToyWithStrongConditions(ToyWithConditions):
@@ -435,6 +451,7 @@ def test_a_fit_that_stops_at_the_end_of_its_range_is_no_estimate_and_not_chosen(
     res = run_diagnosis(_recording(toy, settings), toy, CFG)
     assert [c.effect for c in res.chosen] == ["vertical_gusts"]
     assert res.at_range_end["added_mass"]["C_a"] == pytest.approx(2.5, abs=0.03)
+    assert "range end" in [c["outcome"] for c in res.considered if c["effect"] == "added_mass"]
     text = explanation(res)
     assert (
         "Added mass was fitted too, but its fit stopped at the end of its plausible range "
@@ -463,3 +480,8 @@ def test_an_effect_at_the_end_of_its_range_alone_leaves_the_mismatch_unexplained
     doc = result_json(res)
     assert [e["effect"] for e in doc["at_range_end"]] == ["added_mass"]
     assert doc["fit"]["stopped_at_range_end"] is True and doc["chosen"] == []
+    # the JSON's record of what was fitted: plain JSON, every fold, the reason
+    considered = json.loads(json.dumps(doc["considered"], allow_nan=False))
+    am = [c for c in considered if c["effect"] == "added_mass"]
+    assert am and all(c["outcome"] == "range end" for c in am)
+    assert sorted(f["segment_m"] for f in am[0]["heldout_gains"]) == [15.0, 30.0, 45.0]

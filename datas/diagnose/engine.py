@@ -139,6 +139,12 @@ class EngineConfig:
     exact test of the recording alone (see :func:`run_diagnosis`). (A threshold of 1.5
     times the null members' largest would fire on a third of the flights the baseline
     explains over eleven effects: the largest of a few is a poor estimate of the tail.)
+
+    "The null's largest" of the top and signature tests is the expected largest of
+    ``null_max_of`` members drawn from the null's (:func:`expected_max`): the factors were
+    set at 8 seeds, and the largest of a bigger ensemble's members is bigger (the signature
+    threshold went 170 -> 234 from 8 to 12 seeds on a flight whose time offset and 41 %
+    more drag 8 seeds found, and 12 stopped after the offset).
     """
 
     seeds: int = 12
@@ -160,6 +166,7 @@ class EngineConfig:
     signature_factor: float = 1.5
     effect_alpha: float = 0.01
     null_extra: int = 8
+    null_max_of: int = 8
     seed0: int = 1000
     effects: tuple[str, ...] = tuple(EFFECTS)
 
@@ -257,6 +264,11 @@ class DiagnosisResult:
     #: why not ("held-out", "bic", "change within its uncertainty", "range end", "another
     #: explains more")
     considered: list[dict[str, object]] = field(default_factory=list)
+    #: before each further round, what the model so far leaves, by the detection's three
+    #: tests: ``round``, ``loss``, ``top``, ``signature`` (each ``value`` and
+    #: ``threshold``), ``far`` (enough statistics beyond z_flag) and ``more`` (whether
+    #: another effect was sought)
+    left: list[dict[str, object]] = field(default_factory=list)
 
 
 class _Stats:
@@ -292,6 +304,20 @@ class _Stats:
         if mask is not None:
             h = h[mask]
         return float(np.nansum(h))
+
+
+def expected_max(values: Sequence[float], k: int) -> float:
+    """The expected largest of ``k`` draws without replacement from ``values`` (their own
+    largest where ``k`` is their number or more): an order statistic of a fixed sample
+    size, whatever the ensemble's. With x_(1) <= ... <= x_(n), it is
+    sum_i x_(i) C(i - 1, k - 1) / C(n, k)."""
+    x = np.sort(np.asarray(values, dtype=float))
+    n = x.size
+    if n == 0:
+        raise ValueError("expected_max of no values")
+    k = max(1, min(int(k), n))
+    w = np.array([math.comb(i, k - 1) for i in range(n)], dtype=float) / math.comb(n, k)
+    return float(np.dot(w, x))
 
 
 def _top_loss(z: np.ndarray, m: int, clip: float) -> float:
@@ -521,7 +547,7 @@ def run_diagnosis(
     # shows in the largest few z^2 instead, judged against the largest the null shows.
     threshold = cfg.null_factor * float(np.median(null))
     top0 = _top_loss(z0, cfg.top_m, cfg.top_clip)
-    top_threshold = cfg.top_factor * max(null_top)
+    top_threshold = cfg.top_factor * expected_max(null_top, cfg.null_max_of)
     flagged = np.abs(z0) > cfg.z_flag
     segments = np.array([source.segment_of(k) for k in keys])
     mismatches = []
@@ -563,7 +589,7 @@ def run_diagnosis(
         max(_explained(zj, signatures, specs, cfg.huber_c, boxes).values()) for zj in null_z
     ]
     sig0 = max(explained0.values()) if explained0 else 0.0
-    sig_threshold = cfg.signature_factor * max(null_explained)
+    sig_threshold = cfg.signature_factor * expected_max(null_explained, cfg.null_max_of)
     tests = {
         "loss": {"value": loss0, "threshold": threshold},
         "top": {"value": top0, "threshold": top_threshold},
@@ -674,10 +700,20 @@ def run_diagnosis(
             rest_sig = max(rest.values(), default=0.0)
             rest_top = _top_loss(zr, cfg.top_m, cfg.top_clip)
             far = int(np.sum(np.abs(zr) > cfg.z_flag)) >= cfg.min_flagged
-            if not (
-                (far and (current_loss > threshold or rest_top > top_threshold))
-                or rest_sig > sig_threshold
-            ):
+            more = (
+                far and (current_loss > threshold or rest_top > top_threshold)
+            ) or rest_sig > sig_threshold
+            result.left.append(
+                {
+                    "round": round_ + 1,
+                    "loss": {"value": current_loss, "threshold": threshold},
+                    "top": {"value": rest_top, "threshold": top_threshold},
+                    "signature": {"value": rest_sig, "threshold": sig_threshold},
+                    "far": far,
+                    "more": bool(more),
+                }
+            )
+            if not more:
                 break
         best = None
         end_loss = math.inf  # the least loss of a fit stopped at its range's end

@@ -101,6 +101,8 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
         "confounded": [{"effects": [a, b], "signature_cosine": c} for a, b, c in res.confounded],
         # every effect fitted, round by round, and why it was or was not chosen
         "considered": [_considered(c) for c in res.considered],
+        # before each further round, what the model so far leaves, by the detection's tests
+        "left": res.left,
         "simulations": res.simulations,
     }
     if context:

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 
 from datas.diagnose.effects import EFFECTS
-from datas.diagnose.engine import EngineConfig, _fit_scale, huber, run_diagnosis
+from datas.diagnose.engine import EngineConfig, _fit_scale, expected_max, huber, run_diagnosis
 from datas.diagnose.report import explanation, result_json, write_diagnosis_report
 
 SEGMENTS = (15.0, 30.0, 45.0)
@@ -485,3 +485,17 @@ def test_an_effect_at_the_end_of_its_range_alone_leaves_the_mismatch_unexplained
     am = [c for c in considered if c["effect"] == "added_mass"]
     assert am and all(c["outcome"] == "range end" for c in am)
     assert sorted(f["segment_m"] for f in am[0]["heldout_gains"]) == [15.0, 30.0, 45.0]
+
+
+def test_the_null_s_largest_is_that_of_a_fixed_number_of_members():
+    """The expected largest of k of the null's members, whatever their number: all subsets
+    of size k enumerated give the same; k = n is the sample's largest, k = 1 its mean."""
+    from itertools import combinations
+
+    x = np.random.default_rng(3).gamma(2.0, 50.0, size=12)
+    for k in (1, 3, 8, 12):
+        brute = np.mean([max(c) for c in combinations(x, k)])
+        assert expected_max(x, k) == pytest.approx(brute, rel=1e-12)
+    assert expected_max(x, 12) == max(x) and expected_max(x, 40) == max(x)
+    assert expected_max(x, 1) == pytest.approx(np.mean(x))
+    assert expected_max([1.0, 2.0, 3.0, 4.0], 2) == pytest.approx(20.0 / 6.0)

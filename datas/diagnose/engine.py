@@ -142,9 +142,8 @@ class EngineConfig:
 
     "The null's largest" of the top and signature tests is the expected largest of
     ``null_max_of`` members drawn from the null's (:func:`expected_max`): the factors were
-    set at 8 seeds, and the largest of a bigger ensemble's members is bigger (the signature
-    threshold went 170 -> 234 from 8 to 12 seeds on a flight whose time offset and 41 %
-    more drag 8 seeds found, and 12 stopped after the offset).
+    set at 8 seeds, and the largest of a bigger ensemble's members is bigger (on one
+    flight the signature threshold was 170 at 8 seeds and 234 at 12; 200 by this rule).
     """
 
     seeds: int = 12

@@ -48,8 +48,9 @@ bench: $(STAMP)
 	$(BIN)/python -m bench
 
 # The blind harness of the diagnosis (about an hour; not part of make test). Segments of
-# BLIND_MINUTES: 5 keeps it within the hour; 10, the page's flights, takes about 100 min.
-BLIND_MINUTES ?= 5
+# BLIND_MINUTES: 7.5 keeps it within the hour (52 min at 8b17e16; 5 min: 37 min); 10, the
+# page's flights, took 104 min at 1f1beff, before the simulator was 1.5-1.7 times faster.
+BLIND_MINUTES ?= 7.5
 blind: $(STAMP)
 	$(BIN)/python -m bench.blind --minutes $(BLIND_MINUTES) --out out/blind
 

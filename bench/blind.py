@@ -8,7 +8,7 @@ baseline|, as the page defines), the false-alarm rate on the `none` cases and th
 improvement, against the issue's targets (90 % named, parameters within 25 %, no false
 alarm).
 
-Usage: ``python -m bench.blind [--cases 22] [--minutes 5] [--seed SECRET] [--seeds 8]
+Usage: ``python -m bench.blind [--cases 22] [--minutes 7.5] [--seed SECRET] [--seeds 8]
 [--out out/blind] [--generator pageflight] [--only 0,9]``, or ``--summary
 out/blind/truth.json`` for the figures of a finished run (the diagnoses' time only). The
 secret defaults to the environment's DATAS_BLIND_SEED or a fixed value; the cases' truths
@@ -81,7 +81,7 @@ def draw_cases(rng: np.random.Generator, n: int) -> list[dict[str, dict[str, flo
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.blind", description=__doc__)
     ap.add_argument("--cases", type=int, default=22)
-    ap.add_argument("--minutes", type=float, default=5.0, help="minutes a segment")
+    ap.add_argument("--minutes", type=float, default=7.5, help="minutes a segment")
     ap.add_argument("--seed", type=int, default=int(os.environ.get("DATAS_BLIND_SEED", 20051228)))
     ap.add_argument("--seeds", type=int, default=8, help="ensemble size of each diagnosis")
     ap.add_argument("--workers", type=int, default=2)

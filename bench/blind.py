@@ -18,7 +18,7 @@ baseline page (the same draws, another program's files). ``--only`` diagnoses a 
 the same run's cases (to re-check some after a change). ``--flights-only`` writes the case
 flights and stops; ``--reuse-flights`` then diagnoses them as they are (a manifest in
 ``--out`` checks that they are the flights this secret, generator and segment length make):
-the slow independent generator can run apart from the diagnoses, and a changed diagnosis
+the independent generator can run apart from the diagnoses, and a changed diagnosis
 can be judged on the same files.
 """
 

@@ -16,8 +16,9 @@ are written to ``truth.json`` only after the diagnoses. With ``--generator pagef
 case flights come from :mod:`bench.pageflight`, an independent implementation of the
 baseline page (the same draws, another program's files). ``--only`` diagnoses a subset of
 the same run's cases (to re-check some after a change). ``--flights-only`` writes the case
-flights and stops; ``--reuse-flights`` then diagnoses them as they are (a manifest in
-``--out`` checks that they are the flights this secret, generator and segment length make):
+flights and stops; ``--reuse-flights`` then diagnoses them as they are (a note beside each,
+``caseNN.made.json``, checks that it is the flight this secret, generator and segment
+length make):
 the independent generator can run apart from the diagnoses, and a changed diagnosis
 can be judged on the same files.
 """

@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from datas.diagnose.effects import EFFECTS  # noqa: E402
 from datas.diagnose.engine import DiagnosisResult, _parse_key  # noqa: E402
-from datas.postproc.report import html_page, img_figure  # noqa: E402
+from datas.postproc.report import html_page, html_table, img_figure, md_table  # noqa: E402
 
 __all__ = ["result_json", "explanation", "write_diagnosis_report", "plot_mismatch_map"]
 
@@ -301,6 +301,52 @@ def plot_mismatch_map(z: Mapping[str, float], path: Path, title: str) -> Path:
     return path
 
 
+def _tables(
+    res: DiagnosisResult, doc: Mapping[str, Any]
+) -> list[tuple[str, list[str], list[list[str]]]]:
+    """The report's tables as (caption, head, rows): where the recording differs, the
+    candidates ranked, and every effect fitted with why it was or was not chosen."""
+    out = []
+    if res.mismatches:
+        rows = []
+        for m in doc["mismatches"][:30]:
+            band = "-" if m["band_hz"] is None else f"{m['band_hz'][0]:g}-{m['band_hz'][1]:g}"
+            rows.append(
+                [
+                    f"{m['segment_m']:g} m",
+                    m["channel"],
+                    m["statistic"],
+                    band,
+                    f"{m['recorded']:.4g}",
+                    f"{m['simulated']:.4g}",
+                    f"{m['z']:+.1f}",
+                ]
+            )
+        head = ["segment", "channel", "statistic", "band (Hz)", "recorded", "baseline", "z"]
+        out.append(("Where the recording differs", head, rows))
+    if res.candidates:
+        rows = [[c.effect, f"{c.score:.2f}", _fmt_params(c.params)] for c in res.candidates]
+        out.append(("Candidate effects, ranked", ["effect", "score", "linear estimate"], rows))
+    if res.considered:
+        rows = []
+        for c in res.considered:
+            folds = ", ".join(f"{h:g} m {100 * g:+.0f} %" for h, g in c["heldout_gains"].items())
+            rows.append(
+                [
+                    str(c["round"]),
+                    str(c["effect"]),
+                    _fmt_params(c["params"]),
+                    f"{c['loss']:.0f}",
+                    folds,
+                    f"{c['bic']:.0f} ({c['bic_before']:.0f})",
+                    str(c["outcome"]),
+                ]
+            )
+        head = ["round", "effect", "fitted", "loss", "held-out gain by segment", "BIC (before)"]
+        out.append(("Effects fitted, and why each was or was not chosen", [*head, "outcome"], rows))
+    return out
+
+
 def write_diagnosis_report(
     res: DiagnosisResult,
     out_dir: Path,
@@ -332,46 +378,10 @@ def write_diagnosis_report(
             )
         )
     plots += extra_plots or []
+    tables = _tables(res, doc)
     md = ["# Diagnosis", "", f"**Verdict: {res.verdict}.**", "", doc["explanation"], ""]
-    if res.mismatches:
-        md += [
-            "## Where the recording differs",
-            "",
-            "| segment | channel | statistic | band (Hz) | recorded | baseline | z |",
-            "|---:|---|---|---|---:|---:|---:|",
-        ]
-        for m in doc["mismatches"][:30]:
-            band = "-" if m["band_hz"] is None else f"{m['band_hz'][0]:g}-{m['band_hz'][1]:g}"
-            md.append(
-                f"| {m['segment_m']:g} m | {m['channel']} | {m['statistic']} | {band} | "
-                f"{m['recorded']:.4g} | {m['simulated']:.4g} | {m['z']:+.1f} |"
-            )
-        md.append("")
-    if res.candidates:
-        md += [
-            "## Candidate effects, ranked",
-            "",
-            "| effect | score | linear estimate |",
-            "|---|---:|---|",
-        ]
-        for c in res.candidates:
-            md.append(f"| {c.effect} | {c.score:.2f} | {_fmt_params(c.params)} |")
-        md.append("")
-    if res.considered:
-        md += [
-            "## Effects fitted, and why each was or was not chosen",
-            "",
-            "| round | effect | fitted | loss | held-out gain by segment | BIC (before) "
-            "| outcome |",
-            "|---:|---|---|---:|---|---:|---|",
-        ]
-        for c in res.considered:
-            folds = ", ".join(f"{h:g} m {100 * g:+.0f} %" for h, g in c["heldout_gains"].items())
-            md.append(
-                f"| {c['round']} | {c['effect']} | {_fmt_params(c['params'])} | {c['loss']:.0f} "
-                f"| {folds} | {c['bic']:.0f} ({c['bic_before']:.0f}) | {c['outcome']} |"
-            )
-        md.append("")
+    for caption, head, rows in tables:
+        md += [f"## {caption}", "", md_table(head, rows), ""]
     md += ["## Plots", ""] + [f"![{cap}]({p.name})" for p, cap in plots]
     (out_dir / "report.md").write_text("\n".join(md) + "\n")
     files["md"] = out_dir / "report.md"
@@ -379,6 +389,7 @@ def write_diagnosis_report(
         f"<h1>Diagnosis: {html.escape(res.verdict)}</h1>",
         f"<p>{html.escape(doc['explanation'])}</p>",
     ]
+    body += [html_table(head, rows, caption) for caption, head, rows in tables]
     body += [img_figure(p, cap) for p, cap in plots]
     (out_dir / "report.html").write_text(html_page(f"Diagnosis: {res.verdict}", body))
     files["html"] = out_dir / "report.html"

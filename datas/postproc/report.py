@@ -311,13 +311,15 @@ def _wind_rows(analyses: Sequence[FlightAnalysis]) -> tuple[list[str], list[list
     return head, rows
 
 
-def _md_table(head: list[str], rows: list[list[str]]) -> str:
+def md_table(head: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table (the first column left-aligned as in :func:`html_table`)."""
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     out += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(out)
 
 
-def _html_table(head: list[str], rows: list[list[str]], caption: str) -> str:
+def html_table(head: list[str], rows: list[list[str]], caption: str) -> str:
+    """An HTML table with its caption, every cell escaped."""
     th = "".join(f"<th>{html.escape(h)}</th>" for h in head)
     body = "".join(
         "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows
@@ -392,11 +394,11 @@ def write_report(a: FlightAnalysis, out_dir: Path) -> dict[str, Path]:
         "",
         "## Wind (cf. Table 1)",
         "",
-        _md_table(wh, wr),
+        md_table(wh, wr),
         "",
         "## Segments (cf. Tables 2 and 4)",
         "",
-        _md_table(sh, sr),
+        md_table(sh, sr),
         "",
     ]
     if corr:
@@ -409,8 +411,8 @@ def write_report(a: FlightAnalysis, out_dir: Path) -> dict[str, Path]:
         f'<p class="note">Flight file <code>{html.escape(str(a.path))}</code> '
         f"({html.escape(a.source or 'unknown source')}, {html.escape(a.date or 'no date')});"
         f" positions from <code>{html.escape(a.position_source)}</code>.</p>",
-        _html_table(wh, wr, "Wind (cf. Table 1)"),
-        _html_table(sh, sr, "Segments (cf. Tables 2 and 4)"),
+        html_table(wh, wr, "Wind (cf. Table 1)"),
+        html_table(sh, sr, "Segments (cf. Tables 2 and 4)"),
     ]
     if corr:
         parts.append(
@@ -455,10 +457,10 @@ def write_multi_report(analyses: Sequence[FlightAnalysis], out_dir: Path) -> dic
     p10 = plot_a_star(analyses, out_dir / "a_star.png")
     wh, wr = _wind_rows(analyses)
     mean_txt = "-" if summary["cd_mean_all"] is None else f"{summary['cd_mean_all']:.3f}"
-    md = ["# Across flights", "", _md_table(wh, wr), "", f"Mean C_D of all flights: {mean_txt}", ""]
+    md = ["# Across flights", "", md_table(wh, wr), "", f"Mean C_D of all flights: {mean_txt}", ""]
     parts = [
         "<h1>Across flights</h1>",
-        _html_table(wh, wr, "Wind and drag by flight (cf. Table 1)"),
+        html_table(wh, wr, "Wind and drag by flight (cf. Table 1)"),
         f"<p>Mean C_D of all flights (eq. 3): {mean_txt}</p>",
     ]
     for p, cap in ((p8, "C_D against Re (Fig. 8)"), (p10, "A* against U* (Fig. 10)")):

@@ -137,9 +137,14 @@ def test_a_second_effect_that_two_segments_show_and_the_third_refutes_is_not_cho
     assert outcome[(2, "added_mass")] == "held-out"
     am_2 = next(c for c in res.considered if c["effect"] == "added_mass" and c["round"] == 2)
     assert am_2["heldout_gains"][45.0] == pytest.approx(folds[45.0])
-    md = write_diagnosis_report(res, tmp_path)["md"].read_text()
+    files = write_diagnosis_report(res, tmp_path)
+    md = files["md"].read_text()
     row = next(line for line in md.splitlines() if line.startswith("| 2 | added_mass |"))
     assert f"45 m {100 * folds[45.0]:+.0f} %" in row and row.endswith("| held-out |")
+    page = files["html"].read_text()  # the same tables in the HTML report
+    assert "<caption>Effects fitted, and why each was or was not chosen</caption>" in page
+    assert "<td>added_mass</td>" in page and "<td>held-out</td>" in page
+    assert "<caption>Candidate effects, ranked</caption>" in page
 
 
 def test_a_fit_never_takes_the_shear_exponent_below_zero():

@@ -265,8 +265,8 @@ class DiagnosisResult:
     considered: list[dict[str, object]] = field(default_factory=list)
     #: before each further round, what the model so far leaves, by the detection's three
     #: tests: ``round``, ``loss``, ``top``, ``signature`` (each ``value`` and
-    #: ``threshold``), ``far`` (enough statistics beyond z_flag) and ``more`` (whether
-    #: another effect was sought)
+    #: ``threshold``), ``beyond_z_flag`` (how many statistics lie beyond z_flag), ``far``
+    #: (enough of them) and ``more`` (whether another effect was sought)
     left: list[dict[str, object]] = field(default_factory=list)
 
 
@@ -698,7 +698,8 @@ def run_diagnosis(
             rest = _explained(zr, signatures, left, cfg.huber_c, boxes)
             rest_sig = max(rest.values(), default=0.0)
             rest_top = _top_loss(zr, cfg.top_m, cfg.top_clip)
-            far = int(np.sum(np.abs(zr) > cfg.z_flag)) >= cfg.min_flagged
+            n_far = int(np.sum(np.abs(zr) > cfg.z_flag))
+            far = n_far >= cfg.min_flagged
             more = (
                 far and (current_loss > threshold or rest_top > top_threshold)
             ) or rest_sig > sig_threshold
@@ -708,6 +709,7 @@ def run_diagnosis(
                     "loss": {"value": current_loss, "threshold": threshold},
                     "top": {"value": rest_top, "threshold": top_threshold},
                     "signature": {"value": rest_sig, "threshold": sig_threshold},
+                    "beyond_z_flag": n_far,
                     "far": far,
                     "more": bool(more),
                 }

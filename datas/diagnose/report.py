@@ -195,6 +195,41 @@ def _at_range_end(res: DiagnosisResult) -> str:
     return text
 
 
+_WHY_NOT = {
+    "held-out": "it did not predict every segment left out of its fit better",
+    "bic": "what it explains does not pay for a parameter more",
+    "change within its uncertainty": "its change from the baseline is within two of its "
+    "stated uncertainties",
+}
+
+
+def _further(res: DiagnosisResult) -> str:
+    """Sentences on the search for a further effect: each fitted beside the chosen ones and
+    not chosen (and why), and, where the search stopped, that what is left is within the
+    null."""
+    out = []
+    for c in res.considered:
+        why = _WHY_NOT.get(str(c["outcome"]))
+        if c["round"] > 1 and why:
+            name = str(c["effect"]).replace("_", " ")
+            out.append(
+                f"{name.capitalize()} ({_fmt_params(c['params'])}) was fitted beside "
+                f"{'it' if c['round'] == 2 else 'them'}, "
+                f"but is not chosen: {why}."
+            )
+    last = res.left[-1] if res.left else None
+    if last is not None and not last["more"]:
+        loss, top, sig = last["loss"], last["top"], last["signature"]
+        out.append(
+            "What the model then leaves does not call for another effect: loss "
+            f"{loss['value']:.0f} (threshold {loss['threshold']:.0f}), the largest few z^2 "
+            f"{top['value']:.0f} ({top['threshold']:.0f}) with {last['beyond_z_flag']} "
+            f"statistics beyond |z| = 4, the most one signature explains {sig['value']:.0f} "
+            f"({sig['threshold']:.0f})."
+        )
+    return " ".join(out)
+
+
 def explanation(res: DiagnosisResult) -> str:
     """The diagnosis in a scientist's words."""
     n = len(res.z)
@@ -261,6 +296,9 @@ def explanation(res: DiagnosisResult) -> str:
         )
         + "."
     )
+    further = _further(res)
+    if further:
+        text.append(further)
     if ends:
         text.append(ends)
     for a, b, cos in res.confounded:

@@ -97,6 +97,13 @@ def test_a_hidden_effect_is_named_and_fitted(effect_id, a_steps):
     assert [f["segment_m"] for f in folds] == list(SEGMENTS)
     assert all(f["after"] < 0.95 * f["before"] for f in folds)
     assert res.mismatches and all(abs(m.z) > CFG.z_flag for m in res.mismatches)
+    # one effect explains it: the search for another stops, and the report says why
+    (left,) = res.left
+    assert left["round"] == 2 and not left["more"]
+    assert left["loss"]["value"] == pytest.approx(res.fit["after"])
+    text = explanation(res)
+    assert "What the model then leaves does not call for another effect: loss " in text
+    assert f"loss {left['loss']['value']:.0f} (threshold {left['loss']['threshold']:.0f})" in text
 
 
 def test_two_effects_at_once_are_both_found():
@@ -141,6 +148,11 @@ def test_a_second_effect_that_two_segments_show_and_the_third_refutes_is_not_cho
     md = files["md"].read_text()
     row = next(line for line in md.splitlines() if line.startswith("| 2 | added_mass |"))
     assert f"45 m {100 * folds[45.0]:+.0f} %" in row and row.endswith("| held-out |")
+    assert "Added mass (C_a = " in explanation(res)
+    assert (
+        "was fitted beside it, but is not chosen: it did not predict every segment left out "
+        "of its fit better." in explanation(res)
+    )
     page = files["html"].read_text()  # the same tables in the HTML report
     assert "<caption>Effects fitted, and why each was or was not chosen</caption>" in page
     assert "<td>added_mass</td>" in page and "<td>held-out</td>" in page

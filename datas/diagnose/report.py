@@ -195,11 +195,19 @@ def _at_range_end(res: DiagnosisResult) -> str:
     return text
 
 
-_WHY_NOT = {
-    "held-out": "it did not predict every segment left out of its fit better",
-    "bic": "what it explains does not pay for a parameter more",
-    "change within its uncertainty": "its change from the baseline is within two of its "
-    "stated uncertainties",
+_WHY_NOT = {  # outcome -> why not chosen, of one effect and of several
+    "held-out": (
+        "it does not predict every segment left out of its fit better",
+        "none of them predicts every segment left out of its fit better",
+    ),
+    "bic": (
+        "what it explains does not pay for a parameter more",
+        "what each explains does not pay for a parameter more",
+    ),
+    "change within its uncertainty": (
+        "its change from the baseline is within two of its stated uncertainties",
+        "each one's change from the baseline is within two of its stated uncertainties",
+    ),
 }
 
 
@@ -208,15 +216,18 @@ def _further(res: DiagnosisResult) -> str:
     not chosen (and why), and, where the search stopped, that what is left is within the
     null."""
     out = []
+    by_why: dict[str, list[str]] = {}  # the further effects not chosen, by the reason
     for c in res.considered:
-        why = _WHY_NOT.get(str(c["outcome"]))
-        if c["round"] > 1 and why:
+        if c["round"] > 1 and str(c["outcome"]) in _WHY_NOT:
             name = str(c["effect"]).replace("_", " ")
-            out.append(
-                f"{name.capitalize()} ({_fmt_params(c['params'])}) was fitted beside "
-                f"{'it' if c['round'] == 2 else 'them'}, "
-                f"but is not chosen: {why}."
-            )
+            by_why.setdefault(str(c["outcome"]), []).append(f"{name} ({_fmt_params(c['params'])})")
+    for outcome, names in by_why.items():
+        one = len(names) == 1
+        listed = names[0] if one else ", ".join(names[:-1]) + " and " + names[-1]
+        out.append(
+            f"{listed[0].upper()}{listed[1:]} {'was' if one else 'were'} also fitted, beside "
+            f"the chosen, but not chosen: {_WHY_NOT[outcome][0 if one else 1]}."
+        )
     last = res.left[-1] if res.left else None
     if last is not None and not last["more"]:
         loss, top, sig = last["loss"], last["top"], last["signature"]

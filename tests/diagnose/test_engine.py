@@ -148,10 +148,11 @@ def test_a_second_effect_that_two_segments_show_and_the_third_refutes_is_not_cho
     md = files["md"].read_text()
     row = next(line for line in md.splitlines() if line.startswith("| 2 | added_mass |"))
     assert f"45 m {100 * folds[45.0]:+.0f} %" in row and row.endswith("| held-out |")
-    assert "Added mass (C_a = " in explanation(res)
     assert (
-        "was fitted beside it, but is not chosen: it did not predict every segment left out "
-        "of its fit better." in explanation(res)
+        "Added mass (C_a = " in explanation(res)
+        and ") was also fitted, beside the chosen, but not chosen: it does not predict every "
+        "segment left out of its fit better."
+        in explanation(res)
     )
     page = files["html"].read_text()  # the same tables in the HTML report
     assert "<caption>Effects fitted, and why each was or was not chosen</caption>" in page
@@ -516,3 +517,29 @@ def test_the_null_s_largest_is_that_of_a_fixed_number_of_members():
     assert expected_max(x, 12) == max(x) and expected_max(x, 40) == max(x)
     assert expected_max(x, 1) == pytest.approx(np.mean(x))
     assert expected_max([1.0, 2.0, 3.0, 4.0], 2) == pytest.approx(20.0 / 6.0)
+
+
+def test_further_effects_not_chosen_are_listed_together_by_reason():
+    from types import SimpleNamespace
+
+    from datas.diagnose.report import _further
+
+    def rec(effect, params, outcome, round_=2):
+        return {"round": round_, "effect": effect, "params": params, "outcome": outcome}
+
+    res = SimpleNamespace(
+        considered=[
+            rec("vertical_gusts", {"sigma_w": 0.8}, "chosen", 1),
+            rec("wind_shear", {"m": 0.0931}, "held-out"),
+            rec("turbulence_intensity", {"ratio": 0.966}, "held-out"),
+            rec("added_mass", {"C_a": 0.7}, "bic"),
+            rec("drag_coefficient", {"C_D": 0.6}, "another explains more"),
+        ],
+        left=[],
+    )
+    assert _further(res) == (
+        "Wind shear (m = 0.0931) and turbulence intensity (ratio = 0.966) were also fitted, "
+        "beside the chosen, but not chosen: none of them predicts every segment left out of "
+        "its fit better. Added mass (C_a = 0.7) was also fitted, beside the chosen, but not "
+        "chosen: what it explains does not pay for a parameter more."
+    )

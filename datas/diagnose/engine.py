@@ -261,7 +261,7 @@ class DiagnosisResult:
     #: removed), ``bic`` and ``bic_before``, ``change_z`` (a further effect's change from
     #: its baseline in its stated uncertainties, else null) and ``outcome``: "chosen", or
     #: why not ("held-out", "bic", "change within its uncertainty", "range end", "another
-    #: explains more")
+    #: explains more", "a fit at its range end explains more")
     considered: list[dict[str, object]] = field(default_factory=list)
     #: before each further round, what the model so far leaves, by the detection's three
     #: tests: ``round``, ``loss``, ``top``, ``signature`` (each ``value`` and
@@ -798,18 +798,19 @@ def run_diagnosis(
                     bounds[spec.id],
                 )
                 change_z = abs(a) / sa if sa > 0 else math.inf
+            at_end = _at_range_end(a, fit.box)
             record = {
                 "round": round_ + 1,
                 "effect": spec.id,
                 "params": spec.params(a, spec_base(spec)),
                 "loss": loss_a,
-                "heldout_gains": {h: g for h, g in zip(held, gains, strict=True)},
+                "heldout_gains": dict(zip(held, gains, strict=True)),
                 "bic": bic_new,
                 "bic_before": bic_old,
                 "change_z": change_z,
                 "outcome": (
                     "range end"
-                    if _at_range_end(a, fit.box)
+                    if at_end
                     else "held-out"
                     if not improves
                     else "change within its uncertainty"
@@ -822,7 +823,7 @@ def run_diagnosis(
             result.considered.append(record)
             if change_z is not None:
                 improves = improves and change_z >= cfg.min_further_z
-            if _at_range_end(a, fit.box):
+            if at_end:
                 # the fit stopped at the end of the effect's plausible range: the data want
                 # more of it than it can give, so the value is no estimate and the effect is
                 # not chosen (--paper's added mass stopped at C_a 2.5, its upper end)

@@ -312,7 +312,7 @@ def _wind_rows(analyses: Sequence[FlightAnalysis]) -> tuple[list[str], list[list
 
 
 def md_table(head: list[str], rows: list[list[str]]) -> str:
-    """A Markdown table (the first column left-aligned as in :func:`html_table`)."""
+    """A Markdown table: ``head`` and ``rows`` as they are, unaligned."""
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     out += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(out)

@@ -23,6 +23,7 @@ from datas.diagnose.summaries import SummaryConfig, flight_summaries
 from datas.errors import FlightFormatError, SimulationError
 from datas.flight import Flight, gpst_seconds, read_flight
 from datas.postproc.analysis import FlightAnalysis
+from datas.postproc.wind import WindStats
 from datas.sim.config import AerostatParams, Effects, SimConfig, WindParams
 from datas.sim.effect_names import effects_from_page_params
 from datas.sim.environment import L_u_esdu, S_u, U_mean
@@ -33,6 +34,7 @@ __all__ = [
     "Nuisance",
     "stationary_errors",
     "intensity_estimate_ratio",
+    "pooled_intensity",
     "configure_from_recording",
     "effects_from_settings",
     "SimSummarySource",
@@ -108,8 +110,13 @@ class Nuisance:
     3 x 5 min flights: m 0.035, U10 2.4 %, against 0.017 and 1.2 % here, 10 flights each).
     :meth:`for_recording` takes for U10 and m the larger of these figures widened by 25 %
     and 3/4 of the stationary ones (what a period of two records keeps), correlated as the
-    fit makes them; for I the figure measured here, widened by 25 %. Each ensemble member
-    draws its conditions from these (the same draw for the same seed).
+    fit makes them; for I from one anemometer the figure measured here, widened by 25 %.
+    Each ensemble member draws its conditions from these (the same draw for the same seed).
+
+    I from several anemometers (:func:`pooled_intensity`) scatters about half as much:
+    0.016 r^0.52 here and 0.023 r^0.52 in another program's flights (r = 1800 s over the
+    recorded time; 3 x 5 and 3 x 7.5 min, 22 flights each); the latter widened by 10 %
+    (0.025, more than this simulator's widened by 25 %) is taken.
     """
 
     U_ref_rel: float
@@ -128,9 +135,11 @@ class Nuisance:
         reference_height_m: float = 10.0,
         margin: float = 1.25,
         stationary_share: float = 0.75,
+        pooled_I: bool = False,
     ) -> Nuisance:
         """The sampling errors of U10, m and I estimated from ``heights_m`` over stretches
-        of ``durations_s`` under the page's wind (U_ref, I, m)."""
+        of ``durations_s`` under the page's wind (U_ref, I, m); ``pooled_I``: I is the
+        :func:`pooled_intensity` of several anemometers, not the 10 m one's."""
         r = 1800.0 / max(float(sum(durations_s)), 60.0)
         sd_U, sd_m, corr = stationary_errors(
             U_ref, I, m, heights_m, durations_s, reference_height_m
@@ -138,7 +147,7 @@ class Nuisance:
         return cls(
             U_ref_rel=max(margin * 0.013 * r**0.68, stationary_share * sd_U),
             m=max(margin * 0.0127 * r**0.62, stationary_share * sd_m),
-            I_rel=margin * 0.033 * r**0.52,
+            I_rel=(0.025 if pooled_I else margin * 0.033) * r**0.52,
             corr_U_m=corr,
         )
 
@@ -160,6 +169,30 @@ def intensity_estimate_ratio(seconds: float) -> float:
     return 1.0 - 0.036 * (1800.0 / max(seconds, 60.0)) ** 0.55
 
 
+def pooled_intensity(wind: WindStats, recorded_s: float) -> float:
+    """The turbulence intensity sigma_u / U10 from every anemometer, corrected for short records.
+
+    Under the page every anemometer sees its own u' of the same sigma_u = I U_ref (with L_u
+    and U of its height), so each height's speed sd estimates sigma_u, independently; the 10 m
+    one alone (the paper's I) scatters about twice as much as the pooled figure (3 x 7.5 min:
+    3.3 % against 1.8 % under this simulator, 5.5 % against 2.7 % in another program's
+    flights, 22 flights each). Each height's sd is corrected by :func:`intensity_estimate_ratio`
+    for its record in units of its own time scale L_u(h) / U(h), which goes as h^(0.35 - m)
+    (a lower anemometer sees more of its scales), and the heights are pooled in log with weights
+    proportional to the number of time scales each record holds. With one anemometer, the
+    reference one's intensity, corrected so.
+    """
+    m = wind.shear_exponent if wind.shear_exponent is not None else 0.11
+    sig = {h: s for h, s in wind.sigma_speed_by_height.items() if s > 0 and h > 0}
+    if len(sig) < 2 or not wind.u10_mps > 0:  # the paper's I, from the reference anemometer
+        return wind.intensity / intensity_estimate_ratio(recorded_s)
+    w = {h: (10.0 / h) ** (0.35 - m) for h in sig}  # tau_10 / tau_h, eq. of L_u and eq. 1
+    ln_sigma = sum(
+        w[h] * np.log(s / intensity_estimate_ratio(recorded_s * w[h])) for h, s in sig.items()
+    ) / sum(w.values())
+    return float(np.exp(ln_sigma)) / wind.u10_mps
+
+
 def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, Nuisance]:
     """The baseline configuration and flight shape a recording implies."""
     if a.wind is None:
@@ -172,7 +205,7 @@ def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, 
     recorded_s = float(sum(s.duration_s for s in a.segments))
     wind = WindParams(
         U_ref=a.wind.u10_mps,
-        I=a.wind.intensity / intensity_estimate_ratio(recorded_s),
+        I=pooled_intensity(a.wind, recorded_s),
         m=max(m, 0.0),
         direction_deg=a.wind.direction_deg if a.wind.direction_deg is not None else 0.0,
     )
@@ -201,7 +234,13 @@ def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, 
     heights = list(a.wind.mean_speed_by_height) or [10.0]
     blocks = _record_blocks(flight, ref_topic) or list(durations)
     nuisance = Nuisance.for_recording(
-        wind.U_ref, wind.I, wind.m, heights, blocks, a.wind.reference_height_m
+        wind.U_ref,
+        wind.I,
+        wind.m,
+        heights,
+        blocks,
+        a.wind.reference_height_m,
+        pooled_I=len(a.wind.sigma_speed_by_height) >= 2,
     )
     return cfg, spec, nuisance
 

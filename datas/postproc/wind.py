@@ -7,7 +7,7 @@ fitted to the anemometer heights, and U10(t) smoothed by a 10th-order polynomial
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.polynomial import Polynomial
@@ -61,6 +61,8 @@ class WindStats:
     shear_exponent: float | None
     mean_speed_by_height: dict[float, float]
     reference_height_m: float
+    #: Each anemometer's own speed standard deviation over the interval (m/s), unscaled.
+    sigma_speed_by_height: dict[float, float] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, object]:
         """The wind keys of ``analysis.json`` (Table 1's columns and the shear exponent)."""
@@ -136,10 +138,12 @@ def wind_stats(
 ) -> WindStats | None:
     """Wind statistics over [t0, t1); None when no anemometer has data there."""
     means: dict[float, float] = {}
+    sigmas: dict[float, float] = {}
     for s in series:
         u = s.speed_between(t0, t1)
         if len(u) >= 2:
             means[s.height_m] = float(np.mean(u))
+            sigmas[s.height_m] = float(np.std(u, ddof=1))
     if not means:
         return None
     heights = sorted(means)
@@ -169,4 +173,5 @@ def wind_stats(
         shear_exponent=shear,
         mean_speed_by_height=means,
         reference_height_m=ref,
+        sigma_speed_by_height=sigmas,
     )

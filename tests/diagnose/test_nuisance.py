@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import partial
 
 import numpy as np
 import pytest
 
-from datas.diagnose.simsource import Nuisance, _member_config, stationary_errors
-from datas.postproc.wind import fit_shear_exponent
+from datas.diagnose.simsource import (
+    Nuisance,
+    _member_config,
+    intensity_estimate_ratio,
+    pooled_intensity,
+    stationary_errors,
+)
+from datas.postproc.wind import WindStats, fit_shear_exponent
 from datas.sim.config import SimConfig
 from datas.sim.environment import L_u_esdu, S_u, U_mean, random_phase_series
 
@@ -98,3 +105,60 @@ def test_a_conditions_shift_moves_a_member_by_its_sampling_errors():
     assert (wU.m, wU.I) == (w0.m, w0.I)
     assert wm.m - w0.m == pytest.approx(0.03) and wm.U_ref == w0.U_ref
     assert wI.I - w0.I == pytest.approx(0.05 * cfg.wind.I) and wI.U_ref == w0.U_ref
+
+
+def _tower_wind(rng: np.random.Generator, period_factor: float, T: float = 300.0) -> WindStats:
+    """The wind statistics of one tower of the page (3, 5, 10 m, each height its own
+    realisation of sigma_u = I U_ref) over three segments of ``T``, as the analysis makes them."""
+    U, I, m0, dt = 4.55, 0.22, 0.11, 0.2
+    means, sigmas = {}, {}
+    for h in HEIGHTS:
+        U_h = float(U_mean(h, U, m0))
+        psd = partial(S_u, sigma_u=I * U, L_u=L_u_esdu(h), U=U_h)
+        u = U_h + np.concatenate(
+            [random_phase_series(psd, T, dt, rng, period_factor=period_factor) for _ in range(3)]
+        )
+        means[h], sigmas[h] = float(u.mean()), float(u.std(ddof=1))
+    m, _ = fit_shear_exponent(list(HEIGHTS), list(means.values()))
+    return WindStats(
+        u10_mps=means[10.0],
+        sigma_u10_mps=sigmas[10.0],
+        intensity=sigmas[10.0] / means[10.0],
+        direction_deg=None,
+        sigma_direction_deg=None,
+        shear_exponent=m,
+        mean_speed_by_height=means,
+        reference_height_m=10.0,
+        sigma_speed_by_height=sigmas,
+    )
+
+
+@pytest.mark.parametrize("period_factor", [2.0, 8.0])
+def test_every_anemometer_s_sd_pools_into_a_better_intensity(period_factor):
+    # 150 towers of 3 x 5 min: the configured sigma_u (I U10) from the three heights against
+    # the 10 m anemometer's alone (both corrected for the short record). Syntheses of a
+    # period of twice the record (bench.pageflight's) and of eight (nearly stationary); a
+    # synthesis periodic on the record reads every sd exactly. sd of an sd from 150
+    # draws: 6 %; of a mean: sd / 12
+    rng = np.random.default_rng(11)
+    ten, pooled = [], []
+    for _ in range(150):
+        w = _tower_wind(rng, period_factor)
+        true = 0.22 * 4.55 / w.u10_mps  # the intensity the tower's own U10 implies
+        ten.append(np.log(w.intensity / intensity_estimate_ratio(900.0) / true))
+        pooled.append(np.log(pooled_intensity(w, 900.0) / true))
+    # at most 2/3 of the single anemometer's scatter (measured: 0.59 and 0.53)
+    assert np.std(pooled) < 0.67 * np.std(ten)
+    # biased no more than the 10 m one (the correction for the record's missing low band
+    # is this simulator's; a longer period misses less: +0.6 and +2.2 %, against 0.0, +3.0 %)
+    assert abs(np.mean(pooled)) < max(abs(np.mean(ten)), 0.01) + 0.005
+    if period_factor == 2.0:  # the nuisance the ensemble then draws covers the error
+        n = Nuisance.for_recording(4.55, 0.22, 0.11, HEIGHTS, [300.0] * 3, pooled_I=True)
+        assert np.sqrt(np.mean(np.square(pooled))) < n.I_rel
+        assert n.I_rel < Nuisance.for_recording(4.55, 0.22, 0.11, HEIGHTS, [300.0] * 3).I_rel
+
+
+def test_one_anemometer_s_intensity_is_the_reference_one_s():
+    w = _tower_wind(np.random.default_rng(5), 1.0)
+    one = replace(w, sigma_speed_by_height={10.0: w.sigma_u10_mps})
+    assert pooled_intensity(one, 900.0) == w.intensity / intensity_estimate_ratio(900.0)

@@ -159,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
             "verdict": res.verdict,
             "chosen": chosen,
             "uncertainty": {c.effect: c.uncertainty for c in res.chosen},
+            "held": {c.effect: c.held for c in res.chosen if c.held},
             "fit": res.fit,
             "at_range_end": res.at_range_end,
             "stopped_at_range_end": res.stopped_at_range_end,

@@ -166,6 +166,9 @@ class FlightAnalysis:
         if w is not None:
             wind = w.to_json()
             wind["mean_speed_by_height"] = {f"{h:g}": v for h, v in w.mean_speed_by_height.items()}
+            wind["sigma_speed_by_height"] = {
+                f"{h:g}": v for h, v in w.sigma_speed_by_height.items()
+            }
         return _clean(
             {
                 "flight": self.flight,

@@ -87,6 +87,10 @@ def test_wind_statistics_are_flight_9s(turbulent_flights):
     intensity = np.mean([fl["json"]["wind"]["intensity"] for fl in turbulent_flights])
     assert u10 == pytest.approx(4.55, rel=0.03)
     assert intensity == pytest.approx(0.22, abs=0.02)
+    # every anemometer sees the same sigma_u = I U_ref (each its own realisation)
+    for h in ("3", "5", "10"):
+        sd = np.mean([fl["json"]["wind"]["sigma_speed_by_height"][h] for fl in turbulent_flights])
+        assert sd == pytest.approx(0.22 * 4.55, rel=0.1), f"{h} m: speed sd {sd:.3f} m/s"
 
 
 def test_transverse_peak_at_the_forcing_frequency(turbulent_flights):

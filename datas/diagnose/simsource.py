@@ -169,6 +169,12 @@ def intensity_estimate_ratio(seconds: float) -> float:
     return 1.0 - 0.036 * (1800.0 / max(seconds, 60.0)) ** 0.55
 
 
+def _pooled_sds(wind: WindStats) -> dict[float, float]:
+    """The anemometers' speed sds :func:`pooled_intensity` pools: {} unless two or more."""
+    sig = {h: s for h, s in wind.sigma_speed_by_height.items() if s > 0 and h > 0}
+    return sig if len(sig) >= 2 and wind.u10_mps > 0 else {}
+
+
 def pooled_intensity(wind: WindStats, recorded_s: float) -> float:
     """The turbulence intensity sigma_u / U10 from every anemometer, corrected for short records.
 
@@ -182,10 +188,10 @@ def pooled_intensity(wind: WindStats, recorded_s: float) -> float:
     proportional to the number of time scales each record holds. With one anemometer, the
     reference one's intensity, corrected so.
     """
-    m = wind.shear_exponent if wind.shear_exponent is not None else 0.11
-    sig = {h: s for h, s in wind.sigma_speed_by_height.items() if s > 0 and h > 0}
-    if len(sig) < 2 or not wind.u10_mps > 0:  # the paper's I, from the reference anemometer
+    sig = _pooled_sds(wind)
+    if not sig:  # the paper's I, from the reference anemometer
         return wind.intensity / intensity_estimate_ratio(recorded_s)
+    m = wind.shear_exponent if wind.shear_exponent is not None else 0.11
     w = {h: (10.0 / h) ** (0.35 - m) for h in sig}  # tau_10 / tau_h, eq. of L_u and eq. 1
     ln_sigma = sum(
         w[h] * np.log(s / intensity_estimate_ratio(recorded_s * w[h])) for h, s in sig.items()
@@ -240,7 +246,7 @@ def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, 
         heights,
         blocks,
         a.wind.reference_height_m,
-        pooled_I=len(a.wind.sigma_speed_by_height) >= 2,
+        pooled_I=bool(_pooled_sds(a.wind)),
     )
     return cfg, spec, nuisance
 

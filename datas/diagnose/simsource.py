@@ -192,7 +192,11 @@ def pooled_intensity(wind: WindStats, recorded_s: float) -> float:
     if not sig:  # the paper's I, from the reference anemometer
         return wind.intensity / intensity_estimate_ratio(recorded_s)
     m = wind.shear_exponent if wind.shear_exponent is not None else 0.11
-    w = {h: (10.0 / h) ** (0.35 - m) for h in sig}  # tau_10 / tau_h, eq. of L_u and eq. 1
+
+    def tau(h: float) -> float:  # the page's time scale L_u(h) / U(h), s
+        return L_u_esdu(h) / float(U_mean(h, wind.u10_mps, m))
+
+    w = {h: tau(10.0) / tau(h) for h in sig}
     ln_sigma = sum(
         w[h] * np.log(s / intensity_estimate_ratio(recorded_s * w[h])) for h, s in sig.items()
     ) / sum(w.values())

@@ -35,7 +35,6 @@ class EffectSpec:
     a_bounds: tuple[float, float]
     secondary: dict[str, float] = field(default_factory=dict)
     physics: str = ""
-    resimulate: bool = True  # False: acts on the instruments only, the truth is reused
     #: the least value the primary may take (the shear exponent: 0), whatever the baseline
     floor: float | None = None
     #: each held secondary parameter's plausible range (log-uniform about its held value),
@@ -179,7 +178,6 @@ EFFECTS: dict[str, EffectSpec] = {
             0.2,
             (-2.0, 2.0),
             physics="load-cell time stamps late or early against the GPS positions",
-            resimulate=False,
         ),
         EffectSpec(
             "position_noise",
@@ -189,7 +187,6 @@ EFFECTS: dict[str, EffectSpec] = {
             0.01,
             (-0.0004, 0.25),
             physics="more white noise in the DGPS positions than their stated 2 cm",
-            resimulate=False,
         ),
     )
 }

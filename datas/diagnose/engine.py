@@ -155,6 +155,8 @@ class EngineConfig:
     max_candidates_fitted: int = 3
     max_effects: int = 2
     refine_iterations: int = 3
+    #: further ensembles a fit may spend while its answer lies beyond the simulated points
+    refine_beyond: int = 1
     two_step_weights: bool = True
     heldout_min_gain: float = 0.05
     min_relative_gain: float = 0.3
@@ -1059,7 +1061,7 @@ def _refine(
     box = (min(lo, hi), max(lo, hi))
     st_fit, reweighted = st, False  # the first step's weights: the baseline's spread
     members: dict[float, tuple[Settings, np.ndarray]] = {}  # settings, members
-    for _ in range(cfg.refine_iterations):
+    for i in range(cfg.refine_iterations + cfg.refine_beyond):
         settings = fitted_settings([*prev, (spec, a)])
         ens = Ensemble.from_series(settings, ensemble(settings, seeds), keys)
         members[a] = (settings, ens.values)
@@ -1072,9 +1074,15 @@ def _refine(
         if all(abs(a - a_) > 1e-9 * max(abs(a), 1.0) for a_, _ in path):
             path.append((a, ens.mean))
         a_new, _ = _fit_path(st_fit, path, box)
+        # an answer beyond the simulated points is extrapolated along the nearest chord,
+        # which on a response that bends over (a log band power in a noise's variance)
+        # stops short of it: there the fit converges only once it lies between simulated
+        # points, with up to refine_beyond more ensembles to get there
+        simulated = [a_ for a_, _ in path]
+        within = min(simulated) - 1e-9 <= a_new <= max(simulated) + 1e-9
         converged = abs(a_new - a) <= 0.1 * abs(a)
         a = a_new
-        if converged or abs(a) < 1e-12:
+        if abs(a) < 1e-12 or (within and (converged or i + 1 >= cfg.refine_iterations)):
             break
     if abs(a) < 1e-12:
         return None

@@ -88,6 +88,7 @@ class DiagnoseOptions:
                 signature_seeds=3,
                 max_candidates_fitted=2,
                 refine_iterations=1,
+                refine_beyond=0,
                 null_extra=4,
             )
         return EngineConfig(seeds=self.seeds, signature_seeds=min(self.signature_seeds, self.seeds))

@@ -242,7 +242,8 @@ def test_the_refinement_follows_a_bending_response_to_its_answer():
     """Sixteen steps of gusts move the statistics 13 sigma, not 48: the secant from a = 0
     overestimates the slope of a response that bends over, and two refinements along it
     stopped at 11.3 steps (29 % short); the chords between the simulated points, three
-    times, reach 14.9."""
+    times, reached 14.9, extrapolated beyond the last point simulated (13.1) along a chord
+    that bends less than the response; one more ensemble there reaches 15.4."""
     toy = ToyBending()
     spec = EFFECTS["vertical_gusts"]
     truth = spec.params(16.0 * spec.step)
@@ -250,7 +251,7 @@ def test_the_refinement_follows_a_bending_response_to_its_answer():
     (c,) = res.chosen
     assert c.effect == spec.id
     steps = spec.coordinate_of(c.params["sigma_w"]) / spec.step
-    assert steps == pytest.approx(16.0, rel=0.12)
+    assert steps == pytest.approx(16.0, rel=0.05)
     assert res.fit["after"] < 0.1 * res.fit["before"]
 
 

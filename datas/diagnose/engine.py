@@ -40,7 +40,7 @@ from typing import Protocol
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import minimize_scalar
+from scipy.optimize import minimize, minimize_scalar
 from scipy.stats import f as f_dist
 
 from datas.diagnose.effects import EFFECTS, EffectSpec
@@ -257,13 +257,19 @@ class DiagnosisResult:
     #: whether the greedy addition stopped because such a fit explained more than any
     #: effect that could be chosen
     stopped_at_range_end: bool = False
+    #: where a further effect would have been chosen but a secondary parameter a chosen
+    #: effect holds (gusts' L_w), freed over its range, explains as much: ``effect``,
+    #: ``param``, ``value`` (where the freed fit puts it), ``loss`` (the freed fit's) and
+    #: ``further`` (the effect it stood against) with ``further_loss``
+    held_explains: dict[str, object] | None = None
     simulations: int = 0
     #: every effect fitted, round by round: ``round``, ``effect``, ``params``, ``loss`` (of
     #: the flight with it), ``heldout_gains`` (per segment left out, the share of its loss
     #: removed), ``bic`` and ``bic_before``, ``change_z`` (a further effect's change from
     #: its baseline in its stated uncertainties, else null) and ``outcome``: "chosen", or
     #: why not ("held-out", "bic", "change within its uncertainty", "range end", "another
-    #: explains more", "a fit at its range end explains more")
+    #: explains more", "a fit at its range end explains more", "a held parameter explains
+    #: as much")
     considered: list[dict[str, object]] = field(default_factory=list)
     #: before each further round, what the model so far leaves, by the detection's three
     #: tests: ``round``, ``loss``, ``top``, ``signature`` (each ``value`` and
@@ -691,6 +697,7 @@ def run_diagnosis(
 
     secants: dict[str, np.ndarray] = {}  # z per unit of a, from the model before the effect
     fits: dict[str, _Fit] = {}
+    held_steps: dict[tuple[str, str], np.ndarray] = {}  # d(summaries)/d ln(held value)
     for round_ in range(cfg.max_effects):
         if round_ > 0:
             # what is left, by the same three tests as the detection: within the
@@ -847,6 +854,19 @@ def run_diagnosis(
             break
         if best is None:
             break
+        if chosen:
+            # a further effect must explain more than the secondary parameters the chosen
+            # ones hold could, freed over their plausible ranges (gusts at L_w 15.6 m with
+            # 20 held: a lateral gain of 1.09 took up what the held L_w left)
+            rival = _held_rival(
+                chosen, fits, held_steps, ensemble, sig_seeds, keys, st, current_mean, cfg
+            )
+            if rival is not None and rival["loss"] <= best[2]:
+                result.held_explains = {**rival, "further": best[0].id, "further_loss": best[2]}
+                for c in this_round:
+                    if c["outcome"] == "candidate":
+                        c["outcome"] = "a held parameter explains as much"
+                break
         spec, a, loss_a, mean_a, held, s_secant, fit = best
         for c in this_round:
             if c["outcome"] == "candidate":
@@ -872,13 +892,15 @@ def run_diagnosis(
         held_var = 0.0
         for name in spec.held_range:
             say(f"{spec.id}: {name} held", 0.95)
+            if (spec.id, name) not in held_steps:
+                held_steps[spec.id, name] = _held_step(
+                    spec, name, fits[spec.id], ensemble, sig_seeds, keys
+                )
             var, shifts = _held_parameter(
                 spec,
                 name,
                 fits[spec.id],
-                ensemble,
-                sig_seeds,
-                keys,
+                held_steps[spec.id, name],
                 current_loss,
                 n_stats,
                 current_mean,
@@ -948,13 +970,81 @@ def _uncertainty(
     return max(sa, _null_scatter(null_z, secant, cfg.huber_c, bounds), at_estimate)
 
 
-def _held_parameter(
+def _held_step(
     spec: EffectSpec,
     name: str,
     fit: _Fit,
     ensemble: Callable[[Settings, Sequence[int]], list[pd.Series]],
     sig_seeds: Sequence[int],
     keys: list[str],
+) -> np.ndarray:
+    """d(summaries)/dl at ``fit``'s estimate, l = ln(value / held) of ``spec``'s secondary
+    ``name``: a step to 1.5 times the held value, common random numbers against the
+    estimate's members."""
+    _, settings, at = fit.nearest()
+    moved = {k: dict(v) for k, v in settings.items()}
+    moved[spec.id][name] = spec.secondary[name] * 1.5
+    n = len(sig_seeds)
+    values = Ensemble.from_series(moved, ensemble(moved, list(sig_seeds)), keys).values
+    return np.nanmean(values - at[:n], axis=0) / math.log(1.5)
+
+
+def _held_rival(
+    chosen: Sequence[tuple[EffectSpec, float, np.ndarray]],
+    fits: Mapping[str, _Fit],
+    held_steps: dict[tuple[str, str], np.ndarray],
+    ensemble: Callable[[Settings, Sequence[int]], list[pd.Series]],
+    sig_seeds: Sequence[int],
+    keys: list[str],
+    st: _Stats,
+    mean: np.ndarray,
+    cfg: EngineConfig,
+) -> dict[str, object] | None:
+    """The least loss the model so far (summaries ``mean``) reaches with one held secondary
+    parameter of a chosen effect freed over its ``held_range`` and that effect's a refitted
+    beside it, both linearised at the fit (:func:`_held_step`, the fit's path): ``effect``,
+    ``param``, ``value``, ``loss`` of the best such, or None where none holds one. It costs
+    a parameter, as a further effect does. ``held_steps`` caches the steps."""
+    best = None
+    z0 = st.z(mean)
+    for spec, a, _ in chosen:
+        fit = fits[spec.id]
+        for name in spec.held_range:
+            if (spec.id, name) not in held_steps:
+                held_steps[spec.id, name] = _held_step(spec, name, fit, ensemble, sig_seeds, keys)
+            s_l = held_steps[spec.id, name] / st.sigma
+            s_a = _path_slope(fit.path, fit.a) / st.sigma
+            m = np.isfinite(z0) & np.isfinite(s_l) & np.isfinite(s_a)
+            held = spec.secondary[name]
+            lo, hi = spec.held_range[name]
+
+            def f(x: np.ndarray, z=z0[m], s_a=s_a[m], s_l=s_l[m]) -> float:
+                return float(np.sum(huber(z - x[0] * s_a - x[1] * s_l, cfg.huber_c)))
+
+            res = minimize(
+                f,
+                np.zeros(2),
+                method="L-BFGS-B",
+                bounds=[
+                    (fit.box[0] - a, fit.box[1] - a),
+                    (math.log(lo / held), math.log(hi / held)),
+                ],
+            )
+            if best is None or res.fun < best["loss"]:
+                best = {
+                    "effect": spec.id,
+                    "param": name,
+                    "value": held * math.exp(float(res.x[1])),
+                    "loss": float(res.fun),
+                }
+    return best
+
+
+def _held_parameter(
+    spec: EffectSpec,
+    name: str,
+    fit: _Fit,
+    step: np.ndarray,
     loss: float,
     n_stats: int,
     mean: np.ndarray,
@@ -972,16 +1062,11 @@ def _held_parameter(
     l's, whose mean square is the posterior's variance plus the square of its mean (the
     residual at the fitted model's ``mean``, in z capped at ``c``, projected on S_l clear
     of S_a).
+    ``step`` is d(summaries)/dl (:func:`_held_step`).
     Returns that (a's units squared) and a's shifts at the range's ends."""
     held = spec.secondary[name]
     lo, hi = spec.held_range[name]
-    dl = math.log(1.5)
-    _, settings, at = fit.nearest()
-    moved = {k: dict(v) for k, v in settings.items()}
-    moved[spec.id][name] = held * 1.5
-    n = len(sig_seeds)
-    values = Ensemble.from_series(moved, ensemble(moved, list(sig_seeds)), keys).values
-    s_l = np.nanmean(values - at[:n], axis=0) / fit.st.sigma / dl
+    s_l = step / fit.st.sigma
     s_a = _path_slope(fit.path, fit.a) / fit.st.sigma
     m = np.isfinite(s_l) & np.isfinite(s_a)
     s_l, s_a = s_l[m], s_a[m]

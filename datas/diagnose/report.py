@@ -82,7 +82,12 @@ def result_json(res: DiagnosisResult, context: Mapping[str, Any] | None = None) 
         ],
         # fitted, but stopped at the end of the plausible range: no estimate, not chosen
         "at_range_end": [{"effect": e, "params": p} for e, p in res.at_range_end.items()],
-        "fit": {**res.fit, "stopped_at_range_end": res.stopped_at_range_end},
+        "fit": {
+            **res.fit,
+            "stopped_at_range_end": res.stopped_at_range_end,
+            # a further effect not chosen because a held secondary, freed, explains as much
+            "held_explains": res.held_explains,
+        },
         "explanation": explanation(res),
         "detection": {
             "loss": res.loss,
@@ -208,6 +213,10 @@ _WHY_NOT = {  # outcome -> why not chosen, of one effect and of several
         "its change from the baseline is within two of its stated uncertainties",
         "each one's change from the baseline is within two of its stated uncertainties",
     ),
+    "a held parameter explains as much": (
+        "a parameter the fit holds explains as much (below)",
+        "a parameter the fit holds explains as much as the best of them (below)",
+    ),
 }
 
 
@@ -227,6 +236,17 @@ def _further(res: DiagnosisResult) -> str:
         out.append(
             f"{listed[0].upper()}{listed[1:]} {'was' if one else 'were'} also fitted, beside "
             f"the chosen, but not chosen: {_WHY_NOT[outcome][0 if one else 1]}."
+        )
+    h = res.held_explains
+    if h is not None:
+        name = str(h["effect"]).replace("_", " ")
+        spec = EFFECTS[str(h["effect"])]
+        out.append(
+            f"The {h['param']} of {name} is held at {spec.secondary[str(h['param'])]:g}; freed "
+            f"over its plausible range it would be {float(h['value']):.3g} and leave a loss "
+            f"of {float(h['loss']):.0f}, against {float(h['further_loss']):.0f} with "
+            f"{str(h['further']).replace('_', ' ')}: a parameter more either way, so the "
+            "further effect is not needed to explain what the model leaves."
         )
     last = res.left[-1] if res.left else None
     if last is not None and not last["more"]:

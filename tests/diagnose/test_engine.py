@@ -537,6 +537,7 @@ def test_further_effects_not_chosen_are_listed_together_by_reason():
             rec("drag_coefficient", {"C_D": 0.6}, "another explains more"),
         ],
         left=[],
+        held_explains=None,
     )
     assert _further(res) == (
         "Wind shear (m = 0.0931) and turbulence intensity (ratio = 0.966) were also fitted, "
@@ -544,3 +545,59 @@ def test_further_effects_not_chosen_are_listed_together_by_reason():
         "its fit better. Added mass (C_a = 0.7) was also fitted, beside the chosen, but not "
         "chosen: what it explains does not pay for a parameter more."
     )
+
+
+class ToyLengthScaleLikeLateral(Toy):
+    """Gusts whose length scale moves the statistics, per unit of ln(L_w / 20 m), 4 sigma
+    along a direction 0.8 of which is lateral forcing's and the rest no effect's: held at
+    20 m, a recording at L_w 12 m leaves a residual that lateral forcing mostly explains
+    (every segment left out predicted better, its change 9 stated uncertainties)."""
+
+    def mean(self, settings) -> np.ndarray:
+        m = super().mean(settings)
+        gusts = settings.get("vertical_gusts")
+        if gusts:
+            q = np.column_stack(list(self.directions.values())) / np.sqrt(N_STATS)
+            other = np.random.default_rng(78).normal(0, 1, N_STATS)
+            other -= q @ (q.T @ other)  # clear of every effect's direction
+            other *= np.sqrt(N_STATS) / np.linalg.norm(other)
+            d = 0.8 * self.directions["lateral_forcing"] + 0.6 * other
+            m += 4.0 * np.log(gusts["L_w"] / 20.0) * np.tile(d, 3) * self.scale
+        return m
+
+
+@pytest.mark.parametrize("seed", [601, 602])
+def test_a_further_effect_that_a_held_parameter_explains_as_well_is_not_chosen(seed):
+    """Gusts at L_w 12 m, fitted with L_w held at 20 m: what is left, lateral forcing takes
+    up in part (every segment left out predicted better), but L_w freed over its range takes
+    up all of it, for the same parameter more; so only the gusts are chosen, and the report
+    says where the freed L_w would lie."""
+    g = EFFECTS["vertical_gusts"]
+    truth = {g.id: {**g.params(2.0 * g.step), "L_w": 12.0}}
+    toy = ToyLengthScaleLikeLateral()
+    res = run_diagnosis(toy.summaries(truth, [seed])[0], toy, CFG)
+    assert [c.effect for c in res.chosen] == [g.id]
+    h = res.held_explains
+    assert h is not None and (h["effect"], h["param"], h["further"]) == (
+        g.id,
+        "L_w",
+        "lateral_forcing",
+    )
+    assert h["loss"] <= h["further_loss"]
+    assert 12.0 / 1.3 < h["value"] < 12.0 * 1.3
+    lateral = [c for c in res.considered if c["effect"] == "lateral_forcing" and c["round"] == 2]
+    assert lateral and lateral[0]["outcome"] == "a held parameter explains as much"
+    text = explanation(res)
+    assert "The L_w of vertical gusts is held at 20; freed over its plausible range" in text
+    assert result_json(res)["fit"]["held_explains"]["further"] == "lateral_forcing"
+
+
+def test_a_real_further_effect_beside_gusts_is_chosen_though_their_length_scale_is_held():
+    """The same toy with L_w at its held 20 m and lateral forcing at gain 2: freeing L_w
+    explains little of what the gusts leave, so lateral forcing is chosen beside them."""
+    g, lat = EFFECTS["vertical_gusts"], EFFECTS["lateral_forcing"]
+    truth = {g.id: g.params(2.0 * g.step), lat.id: lat.params(1.0)}
+    toy = ToyLengthScaleLikeLateral()
+    res = run_diagnosis(toy.summaries(truth, [603])[0], toy, CFG)
+    assert sorted(c.effect for c in res.chosen) == [lat.id, g.id]
+    assert res.held_explains is None

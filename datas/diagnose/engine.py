@@ -697,7 +697,16 @@ def run_diagnosis(
 
     secants: dict[str, np.ndarray] = {}  # z per unit of a, from the model before the effect
     fits: dict[str, _Fit] = {}
-    held_steps: dict[tuple[str, str], np.ndarray] = {}  # d(summaries)/d ln(held value)
+    held_steps: dict[tuple[str, str], np.ndarray] = {}
+
+    def held_step(spec: EffectSpec, name: str) -> np.ndarray:
+        """d(summaries)/d ln(held value) of ``spec``'s secondary ``name``, simulated once."""
+        if (spec.id, name) not in held_steps:
+            held_steps[spec.id, name] = _held_step(
+                spec, name, fits[spec.id], ensemble, sig_seeds, keys
+            )
+        return held_steps[spec.id, name]
+
     for round_ in range(cfg.max_effects):
         if round_ > 0:
             # what is left, by the same three tests as the detection: within the
@@ -858,9 +867,7 @@ def run_diagnosis(
             # a further effect must explain more than the secondary parameters the chosen
             # ones hold could, freed over their plausible ranges (gusts at L_w 15.6 m with
             # 20 held: a lateral gain of 1.09 took up what the held L_w left)
-            rival = _held_rival(
-                chosen, fits, held_steps, ensemble, sig_seeds, keys, st, current_mean, cfg
-            )
+            rival = _held_rival(chosen, fits, held_step, st, current_mean, cfg.huber_c)
             if rival is not None and rival["loss"] <= best[2]:
                 result.held_explains = {**rival, "further": best[0].id, "further_loss": best[2]}
                 for c in this_round:
@@ -892,15 +899,11 @@ def run_diagnosis(
         held_var = 0.0
         for name in spec.held_range:
             say(f"{spec.id}: {name} held", 0.95)
-            if (spec.id, name) not in held_steps:
-                held_steps[spec.id, name] = _held_step(
-                    spec, name, fits[spec.id], ensemble, sig_seeds, keys
-                )
             var, shifts = _held_parameter(
                 spec,
                 name,
                 fits[spec.id],
-                held_steps[spec.id, name],
+                held_step(spec, name),
                 current_loss,
                 n_stats,
                 current_mean,
@@ -992,34 +995,29 @@ def _held_step(
 def _held_rival(
     chosen: Sequence[tuple[EffectSpec, float, np.ndarray]],
     fits: Mapping[str, _Fit],
-    held_steps: dict[tuple[str, str], np.ndarray],
-    ensemble: Callable[[Settings, Sequence[int]], list[pd.Series]],
-    sig_seeds: Sequence[int],
-    keys: list[str],
+    held_step: Callable[[EffectSpec, str], np.ndarray],
     st: _Stats,
     mean: np.ndarray,
-    cfg: EngineConfig,
+    c: float,
 ) -> dict[str, object] | None:
     """The least loss the model so far (summaries ``mean``) reaches with one held secondary
     parameter of a chosen effect freed over its ``held_range`` and that effect's a refitted
     beside it, both linearised at the fit (:func:`_held_step`, the fit's path): ``effect``,
     ``param``, ``value``, ``loss`` of the best such, or None where none holds one. It costs
-    a parameter, as a further effect does. ``held_steps`` caches the steps."""
+    a parameter, as a further effect does."""
     best = None
     z0 = st.z(mean)
     for spec, a, _ in chosen:
         fit = fits[spec.id]
+        s_a = _path_slope(fit.path, fit.a) / st.sigma
         for name in spec.held_range:
-            if (spec.id, name) not in held_steps:
-                held_steps[spec.id, name] = _held_step(spec, name, fit, ensemble, sig_seeds, keys)
-            s_l = held_steps[spec.id, name] / st.sigma
-            s_a = _path_slope(fit.path, fit.a) / st.sigma
+            s_l = held_step(spec, name) / st.sigma
             m = np.isfinite(z0) & np.isfinite(s_l) & np.isfinite(s_a)
             held = spec.secondary[name]
             lo, hi = spec.held_range[name]
 
             def f(x: np.ndarray, z=z0[m], s_a=s_a[m], s_l=s_l[m]) -> float:
-                return float(np.sum(huber(z - x[0] * s_a - x[1] * s_l, cfg.huber_c)))
+                return float(np.sum(huber(z - x[0] * s_a - x[1] * s_l, c)))
 
             res = minimize(
                 f,

@@ -93,7 +93,7 @@ _SCALE_GRID = 41  # grid points over an effect's box before the scale's line sea
 def huber(z: np.ndarray, c: float, clip: float = 6.0) -> np.ndarray:
     """Huber's loss, z^2 inside |z| <= c and linear beyond, held constant past ``clip``.
 
-    The cap keeps one statistic far out (a kurtosis that one spike sets) from deciding
+    The cap keeps one statistic far out (a statistic that one event sets) from deciding
     alone: no statistic weighs more than 2 c clip - c^2.
     """
     a = np.minimum(np.abs(z), clip)

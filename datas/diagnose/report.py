@@ -36,7 +36,7 @@ _STAT_WORDS = {
     "mean_angle_rad": "mean tether angle",
     "coherence_z": "coherence",
     "coherency_im": "quadrature coherency (its lag)",
-    "kurtosis": "kurtosis",
+    "l_kurtosis": "L-kurtosis",
     "offset_t2_cbrt": "mean direction's offset from the flight's (cube root of mean t^2)",
 }
 

@@ -4,7 +4,7 @@ Recordings are stochastic (turbulence only partly measured), so recording and si
 are compared through statistics that ignore phase: log band powers of x, y, z (CG in the
 segment's wind frame) and tension, means, coherences and lags between tension and the
 geometry (the lags as the coherency's quadrature part, which is smooth in the data),
-kurtosis, the direction vanes' spread, and how the vanes' and the aerostat's
+L-kurtosis, the direction vanes' spread, and how the vanes' and the aerostat's
 slow swings agree, and how far apart the segments' mean directions are (a wandering
 direction moves them all). Every statistic is transformed to
 be roughly Gaussian across realisations (log powers, Fisher-z coherences and
@@ -129,13 +129,21 @@ def _onto_grid(
     return np.interp(grid, t0 + np.arange(len(xu)) / fs, xu)
 
 
-def _kurtosis(x: NDArray[np.float64]) -> float | None:
-    """Excess kurtosis, or None for a record too flat to have one (no warnings on stderr)."""
+def _l_kurtosis(x: NDArray[np.float64]) -> float | None:
+    """The L-kurtosis tau_4 = lambda_4 / lambda_2 (Hosking 1990: 0.123 for a Gaussian, -0.079
+    for a sinusoid), or None for a record too flat to have one.
+
+    Not the moment kurtosis: that one is dominated by the fourth power of a record's largest
+    excursion, so one gust of 30 s in 10 min sets it (a tension kurtosis of 5.8 where the
+    ensemble's members average 1.2 +- 1.1, skewness +1.9), and an ensemble of 8 then puts a
+    ninth member beyond 6 of its sd 1 % of the time, 13 times a Gaussian statistic's rate
+    (64 members at 30 m). tau_4, linear in the order statistics, measures the same shape
+    with a near-Gaussian spread: 0.08 % there, and that gust 2.5 sd out, not 4.1."""
     if len(x) < 4 or not np.std(x) > 1e-9 * (np.abs(np.mean(x)) + 1.0):
         return None
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return float(stats.kurtosis(x))
+        return float(stats.lmoment(x, order=4, standardize=True))
 
 
 def _nperseg(n: int, fs: float, window_s: float, min_windows: int = 4) -> int:
@@ -266,8 +274,8 @@ def segment_summaries(
             POSITION_BANDS_HZ, _band_powers(cu, fs, POSITION_BANDS_HZ, cfg.window_s), strict=True
         ):
             add(name, "log_power", v, band)
-    add("z", "kurtosis", _kurtosis(zu))
-    add("y", "kurtosis", _kurtosis(yu))
+    add("z", "l_kurtosis", _l_kurtosis(zu))
+    add("y", "l_kurtosis", _l_kurtosis(yu))
     if "/loadcell/tension" in flight:
         df = flight["/loadcell/tension"]
         tt = gpst_seconds(df)
@@ -282,7 +290,7 @@ def segment_summaries(
             xt = _onto_grid(grid, float(track.t_s[0]), xu, fs, fs_t)
             add("tension", "mean_n", float(np.mean(T)))
             add("tension", "log_sigma", float(np.log10(np.std(T, ddof=1) + 1e-12)))
-            add("tension", "kurtosis", _kurtosis(Tu))
+            add("tension", "l_kurtosis", _l_kurtosis(Tu))
             for band, v in zip(
                 TENSION_BANDS_HZ,
                 _band_powers(Tu, fs_t, TENSION_BANDS_HZ, cfg.window_s),

@@ -7,11 +7,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy import signal, stats
 
 from datas.diagnose.summaries import (
     _block_corr_z,
     _block_means,
     _direction_offsets_t,
+    _l_kurtosis,
     direction_offsets_test,
     flight_summaries,
 )
@@ -227,3 +229,27 @@ def test_the_quadrature_coherency_of_a_delayed_copy_is_the_mean_sine_of_its_phas
     assert np.max(np.abs(q)) < 0.1
     # the top band lies above the Nyquist frequency of slower tension: no value
     assert quadrature(b[::2], b[::2], fs / 2)[-1] is None
+
+
+def test_the_l_kurtosis_knows_its_shapes_and_scatters_near_gaussian_where_gusts_skew_the_moment():
+    """tau_4 of a Gaussian record is 0.123 and of a sinusoid -0.079 (Hosking 1990). Over
+    10 min records of red noise (10 s correlation), the moment kurtosis scatters with a
+    skewness near 2 (a record's largest excursion sets it), tau_4 near 0.4; a 30 s gust of
+    3.5 sd moves the moment kurtosis by 2 of its sd, tau_4 by 1.2 of its own."""
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 600.0, 0.2)
+    assert _l_kurtosis(rng.standard_normal(200_000)) == pytest.approx(0.1226, abs=0.003)
+    assert _l_kurtosis(np.sin(2 * np.pi * t / 7.3)) == pytest.approx(-0.079, abs=0.003)
+    assert _l_kurtosis(np.full(100, 3.0)) is None
+    k, tau, dk, dtau = [], [], [], []
+    for _ in range(150):
+        x = signal.lfilter([1.0], [1.0, -np.exp(-0.2 / 10.0)], rng.standard_normal(t.size))
+        x /= x.std()
+        gust = x + 3.5 * np.exp(-0.5 * ((t - 400.0) / 8.0) ** 2)
+        k.append(stats.kurtosis(x))
+        tau.append(_l_kurtosis(x))
+        dk.append(stats.kurtosis(gust) - k[-1])
+        dtau.append(_l_kurtosis(gust) - tau[-1])
+    assert stats.skew(k) > 1.3
+    assert abs(stats.skew(tau)) < 0.8
+    assert np.mean(dk) / np.std(k) > 1.4 * np.mean(dtau) / np.std(tau)

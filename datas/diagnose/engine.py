@@ -21,9 +21,11 @@ diagnosis-notes.md lays out:
    members where that exceeds the curvature's figure; every fit is checked leave one
    segment out (real physics transfers across tether lengths, a fudge does not): the
    first effect must improve all held-out segments but one (by ``heldout_min_gain``) and
-   their total. A second effect is added greedily when it lowers the BIC, improves
-   every held-out segment and moves its parameter by more than ``min_further_z`` stated
-   uncertainties: it fits what the first left, where a fudge is likeliest.
+   their total, and (unless a test of its own found it) move its parameter by more than
+   ``min_first_z`` stated uncertainties. A second effect is added greedily when it lowers
+   the BIC, improves every held-out segment and moves its parameter by more than
+   ``min_further_z`` stated uncertainties: it fits what the first left, where a fudge is
+   likeliest.
 
 The engine knows nothing of aerostats: it asks a :class:`SummarySource` for the
 summaries of ensembles at given effect settings, so the same code runs on the real
@@ -161,6 +163,8 @@ class EngineConfig:
     heldout_min_gain: float = 0.05
     min_relative_gain: float = 0.3
     min_further_z: float = 2.0
+    #: the same of the first effect, where no test of its own found it (0: none asked)
+    min_first_z: float = 2.0
     top_m: int = 6
     top_clip: float = 8.0
     top_factor: float = 1.5
@@ -265,8 +269,9 @@ class DiagnosisResult:
     simulations: int = 0
     #: every effect fitted, round by round: ``round``, ``effect``, ``params``, ``loss`` (of
     #: the flight with it), ``heldout_gains`` (per segment left out, the share of its loss
-    #: removed), ``bic`` and ``bic_before``, ``change_z`` (a further effect's change from
-    #: its baseline in its stated uncertainties, else null) and ``outcome``: "chosen", or
+    #: removed), ``bic`` and ``bic_before``, ``change_z`` (the change from its baseline in
+    #: its stated uncertainties; null for a first effect that a test of its own found) and
+    #: ``outcome``: "chosen", or
     #: why not ("held-out", "bic", "change within its uncertainty", "range end", "another
     #: explains more", "a fit at its range end explains more", "a held parameter explains
     #: as much")
@@ -803,7 +808,12 @@ def run_diagnosis(
             # change from the baseline beyond min_further_z stated uncertainties (an
             # intensity ratio of 1.13 +- 0.10 beside a real tether stiffness is not)
             change_z = None
-            if chosen:
+            need_z = cfg.min_further_z if chosen else cfg.min_first_z
+            # the first effect too, where only the whole-flight tests found the mismatch
+            # (one found by a test of its own, its signature or the vanes', is significant
+            # by that test): a flight the baseline explains but another program made fitted
+            # a shear of m 0.173 +- 0.061 against the tower's 0.077, 1.6 of them
+            if chosen or (not (round_ == 0 and first) and need_z > 0):
                 sa = _uncertainty(
                     spec,
                     signatures[spec.id],
@@ -832,7 +842,7 @@ def run_diagnosis(
                     else "held-out"
                     if not improves
                     else "change within its uncertainty"
-                    if change_z is not None and change_z < cfg.min_further_z
+                    if change_z is not None and change_z < need_z
                     else "bic"
                     if bic_new >= bic_old
                     else "candidate"
@@ -840,7 +850,7 @@ def run_diagnosis(
             }
             result.considered.append(record)
             if change_z is not None:
-                improves = improves and change_z >= cfg.min_further_z
+                improves = improves and change_z >= need_z
             if at_end:
                 # the fit stopped at the end of the effect's plausible range: the data want
                 # more of it than it can give, so the value is no estimate and the effect is

@@ -290,6 +290,29 @@ def explanation(res: DiagnosisResult) -> str:
         if ends:
             text.append(ends)
         best = res.candidates[0] if res.candidates else None
+        small = [
+            c
+            for c in res.considered
+            if c["round"] == 1 and c["outcome"] == "change within its uncertainty"
+        ]
+        if small:
+            one = len(small) == 1
+            listed = "; ".join(
+                f"{str(c['effect']).replace('_', ' ')} ({_fmt_params(c['params'])}, "
+                f"{float(c['change_z']):.1f} stated uncertainties from its baseline)"
+                for c in small
+            )
+            text.append(
+                f"The {'closest fit' if one else 'closest fits'}, {listed}, "
+                f"{'predicts' if one else 'predict'} the segments left out better, but "
+                f"{'moves its parameter' if one else 'move their parameters'} by less than "
+                "two of the stated uncertainties, which count the flight's own sampling of "
+                "the wind: no candidate effect is supported. The mismatch is real but its "
+                "cause is not identified: something outside the candidate list, a fault of "
+                "the recording, or a simulator's latitude within the baseline page that "
+                "the simulated flights do not share."
+            )
+            return " ".join(text)
         text.append(
             "None of the candidate effects explains the mismatch in a way that carries over "
             "to a segment it was not fitted on"

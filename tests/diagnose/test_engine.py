@@ -278,7 +278,7 @@ def test_a_further_effect_must_stand_out_of_its_own_uncertainty():
     assert all((b - a) / b > 0.05 for b, a in strict.heldout[further.effect].values())
     rec = {c["effect"]: c for c in res.considered if c["outcome"] == "chosen"}
     assert set(rec) == {first.effect, further.effect}
-    assert rec[first.effect]["change_z"] is None  # asked of a further effect only
+    assert rec[first.effect]["change_z"] > CFG.min_first_z  # asked of the first too
     assert rec[further.effect]["change_z"] == pytest.approx(z, rel=0.02)
     why = [c["outcome"] for c in strict.considered if c["effect"] == further.effect]
     assert why[-1] == "change within its uncertainty"
@@ -300,6 +300,30 @@ class ToyWithStrongConditions(ToyWithConditions):
         for s, seed in zip(out, seeds, strict=True):
             s += 6.0 * (np.random.default_rng([seed, 8]).normal() + shift) * d
         return out
+
+
+def test_a_first_effect_within_its_uncertainty_of_its_baseline_is_not_chosen():
+    """A flight the baseline explains, but with its conditions 1.5 of their sampling errors
+    out (the tower's m 0.077 for 0.11) and three statistics that no effect moves far out
+    (another program's latitude): the whole-flight tests find the mismatch and drag,
+    which the conditions move, predicts every segment left out better, but it moves C_D by
+    less than two of its stated uncertainties, so it is not chosen (on 5 of these 6 flights
+    it was, without the rule). The other toys' first effects are all chosen with it."""
+    toy = ToyWithStrongConditions()
+    idx = [3, N_STATS + 7, 2 * N_STATS + 11]
+    named, said = 0, 0
+    for seed in range(300, 306):
+        r = toy.summaries({"conditions": {"strong": 1.5}}, [seed])[0]
+        r.iloc[idx] += 7.0 * toy.scale[idx]
+        res = run_diagnosis(r, toy, CFG)
+        assert res.verdict == "mismatch" and res.chosen == []
+        first = [c for c in res.considered if c["round"] == 1]
+        small = [c for c in first if c["outcome"] == "change within its uncertainty"]
+        assert all(c["change_z"] < CFG.min_first_z for c in small)
+        said += bool(small) and "no candidate effect is supported" in explanation(res)
+        named += bool(run_diagnosis(r, toy, replace(CFG, min_first_z=0.0)).chosen)
+    assert named >= 4
+    assert said >= 4
 
 
 def test_a_signature_no_condition_shares_is_judged_against_its_own_null():

@@ -824,6 +824,7 @@ def run_diagnosis(
                     null_z,
                     cfg,
                     bounds[spec.id],
+                    fit.scatter(),  # as the stated uncertainty has it (the held aside)
                 )
                 change_z = abs(a) / sa if sa > 0 else math.inf
             at_end = _at_range_end(a, fit.box)

@@ -307,10 +307,10 @@ def explanation(res: DiagnosisResult) -> str:
                 f"{'predicts' if one else 'predict'} the segments left out better, but "
                 f"{'moves its parameter' if one else 'move their parameters'} by less than "
                 "two of the stated uncertainties, which count the flight's own sampling of "
-                "the wind: no candidate effect is supported. The mismatch is real but its "
-                "cause is not identified: something outside the candidate list, a fault of "
-                "the recording, or a simulator's latitude within the baseline page that "
-                "the simulated flights do not share."
+                "the wind: no candidate effect is supported. What differs is not "
+                "identified: something outside the candidate list, a fault of the "
+                "recording, or latitude that the baseline page leaves a simulator and that "
+                "the simulated flights do not share (if another program made this one)."
             )
             return " ".join(text)
         text.append(

@@ -813,7 +813,7 @@ def run_diagnosis(
             # (one found by a test of its own, its signature or the vanes', is significant
             # by that test): a flight the baseline explains but another program made fitted
             # a shear of m 0.173 +- 0.061 against the tower's 0.077, 1.6 of them
-            if chosen or (not (round_ == 0 and first) and need_z > 0):
+            if chosen or (need_z > 0 and not first):
                 sa = _uncertainty(
                     spec,
                     signatures[spec.id],
@@ -824,7 +824,9 @@ def run_diagnosis(
                     null_z,
                     cfg,
                     bounds[spec.id],
-                    fit.scatter(),  # as the stated uncertainty has it (the held aside)
+                    # as the stated uncertainty has it, less the held parameters' share
+                    # (an ensemble more per candidate)
+                    fit.scatter(),
                 )
                 change_z = abs(a) / sa if sa > 0 else math.inf
             at_end = _at_range_end(a, fit.box)
@@ -1195,6 +1197,7 @@ class _Fit:
     st: _Stats
     members: dict[float, tuple[Settings, np.ndarray]]
     box: tuple[float, float]
+    _scatter: float | None = field(default=None, init=False, repr=False)
 
     def nearest(self) -> tuple[float, Settings, np.ndarray]:
         """The simulated estimate nearest ``a``: its a, settings and members' summaries."""
@@ -1205,7 +1208,13 @@ class _Fit:
         """Standard deviation of the same fit on each member of the simulated estimate
         nearest ``a``, the path's point there taken without it (a parametric bootstrap at
         the estimate, where an effect that adds variance makes the recording's own
-        statistics noisier than the baseline's null says); 0 with fewer than 3 members."""
+        statistics noisier than the baseline's null says); 0 with fewer than 3 members.
+        Computed once: the choice and the stated uncertainty both ask for it."""
+        if self._scatter is None:
+            self._scatter = self._members_scatter()
+        return self._scatter
+
+    def _members_scatter(self) -> float:
         a_k, _, vals = self.nearest()
         n = vals.shape[0]
         if n < 3:

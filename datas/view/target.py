@@ -266,6 +266,8 @@ def close_recording(
 ) -> None:
     """Flush and close ``rec`` (finishing the ``.rrd`` file, or stopping the server).
 
+    A served recording returns once its port no longer listens, so that the next run may take it.
+
     Raises
     ------
     ViewerError
@@ -278,6 +280,13 @@ def close_recording(
         error = str(e).splitlines()[0] if str(e) else type(e).__name__
     finally:
         rec.disconnect()
+    if target.kind == "serve":  # the server stops on its own thread, as it started
+        deadline = time.monotonic() + CONNECT_TIMEOUT_S
+        while _listening(target.bind, target.port, timeout_s=0.2):
+            if time.monotonic() > deadline:
+                error = error or f"the server still listens on {target.bind}:{target.port}"
+                break
+            time.sleep(0.02)
     if error is not None and check:
         where = target.connect or (str(target.save) if target.save else target.kind)
         raise ViewerError(f"the recording did not reach {where}: {error}")

@@ -21,6 +21,7 @@ import pandas as pd
 from datas.diagnose.engine import DiagnosisResult, EngineConfig, run_diagnosis
 from datas.diagnose.paper import load_paper_case
 from datas.diagnose.simsource import (
+    RECORD_PERIOD_FACTOR,
     Nuisance,
     SimSummarySource,
     configure_from_recording,
@@ -193,7 +194,13 @@ def diagnose_paper(
     case = load_paper_case(sigma_z_45_as_printed=sigma_z_45_as_printed)
     c = case.conditions
     cfg = SimConfig(
-        wind=WindParams(U_ref=c["U_ref"], I=c["I"], m=c["m"], direction_deg=c["direction_deg"])
+        wind=WindParams(
+            U_ref=c["U_ref"],
+            I=c["I"],
+            m=c["m"],
+            direction_deg=c["direction_deg"],
+            period_factor=RECORD_PERIOD_FACTOR,  # a real flight's wind, as a recording's
+        )
     )
     spec = FlightSpec(lengths_m=case.lengths_m, segment_s=case.duration_s, truth_rate_hz=0.0)
     # the paper's flight was about 30 minutes: its conditions carry that sampling error

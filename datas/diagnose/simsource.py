@@ -35,6 +35,7 @@ __all__ = [
     "stationary_errors",
     "intensity_estimate_ratio",
     "pooled_intensity",
+    "RECORD_PERIOD_FACTOR",
     "configure_from_recording",
     "effects_from_settings",
     "SimSummarySource",
@@ -203,8 +204,23 @@ def pooled_intensity(wind: WindStats, recorded_s: float) -> float:
     return float(np.exp(ln_sigma)) / wind.u10_mps
 
 
-def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, Nuisance]:
-    """The baseline configuration and flight shape a recording implies."""
+#: The period of the members' wind series over their segment (WindParams.period_factor).
+#: A recording is a window of a longer process: its means and slowest wander scatter as a
+#: stationary wind's, not as a series periodic on the record (this simulator's default, and
+#: evidently the page's independent implementation's). Another program's flights made so
+#: (a period of two records) scatter across seeds 1.7-3 times the page's table at 30 m
+#: (x 0.75 m against 0.41, sigma_x 0.50 against 0.16, T 3.0 N against 1.8; 16 seeds) and
+#: their y means 0.035-0.04 rad of blow-down against 0.016 in periodic members: against
+#: periodic members a flight of theirs the baseline explains had 10 statistics beyond 3 sd
+#: (of about 200), against members of this period 1.
+RECORD_PERIOD_FACTOR = 2.0
+
+
+def configure_from_recording(
+    a: FlightAnalysis, period_factor: float = RECORD_PERIOD_FACTOR
+) -> tuple[SimConfig, FlightSpec, Nuisance]:
+    """The baseline configuration and flight shape a recording implies; its members' wind
+    series repeat after ``period_factor`` times their segment (:data:`RECORD_PERIOD_FACTOR`)."""
     if a.wind is None:
         raise FlightFormatError(
             f"{a.path}: no anemometer data: the simulation cannot be configured from it"
@@ -218,6 +234,7 @@ def configure_from_recording(a: FlightAnalysis) -> tuple[SimConfig, FlightSpec, 
         I=pooled_intensity(a.wind, recorded_s),
         m=max(m, 0.0),
         direction_deg=a.wind.direction_deg if a.wind.direction_deg is not None else 0.0,
+        period_factor=period_factor,
     )
     ref_topic = f"/wind/{a.wind.reference_height_m:g}m/speed"
     flight = read_flight(a.path, topics=["/events", ref_topic])

@@ -173,6 +173,11 @@ class WindParams:
         Heights of the simulated anemometers (m).
     dt_s : float
         Sample interval of the synthesised turbulence (s), linear interpolation between.
+    period_factor : float
+        The random-phase series repeat after this many times the segment they cover (>= 1;
+        1, periodic on it, as the page's independent implementation evidently is; more
+        gives a record's mean and slow wander the scatter of a stationary wind's, as a real
+        atmosphere's; see :func:`datas.sim.environment.random_phase_series`).
     """
 
     U_ref: float = 4.55
@@ -187,12 +192,19 @@ class WindParams:
     turbulence: bool = True
     anemometer_heights: tuple[float, ...] = (3.0, 5.0, 10.0)
     dt_s: float = 0.05
+    period_factor: float = 1.0
 
     def __post_init__(self) -> None:
         _nonneg(self, "U_ref", "I", "m")
         _positive(self, "z0", "z_ref", "z_min", "rho", "g", "dt_s")
         _check(self, "direction_deg", _finite(self.direction_deg), "a finite number")
         _check(self, "dt_s", self.dt_s <= 0.05, "<= 0.05 s (the page's wind step)")
+        _check(
+            self,
+            "period_factor",
+            _finite(self.period_factor) and 1.0 <= self.period_factor <= 64.0,
+            "a number from 1 to 64",
+        )
         _check(self, "turbulence", isinstance(self.turbulence, bool), "a bool")
         h = self.anemometer_heights
         _check(

@@ -273,6 +273,7 @@ def wind_inputs(
     streams: Streams,
     beta: FloatArray | None = None,
     turbulence: bool = True,
+    period_factor: float = PERIOD_FACTOR,
 ) -> FloatArray:
     """The kernels' wind input W (4, N): u', v', w' at the aerostat (m/s) and beta (rad).
 
@@ -288,6 +289,8 @@ def wind_inputs(
         Meander on the same grid (rad); zeros if None.
     turbulence : bool
         False for u' = v' = w' = 0.
+    period_factor : float
+        The series' period over ``duration_s`` (:func:`random_phase_series`).
     """
     U_za = float(U_mean(z_a, res.U_ref, res.m_shear, res.z_ref, res.z_min))
     sigma_u = res.I * res.U_ref * res.sigma_u_ratio  # turbulence_intensity effect
@@ -297,12 +300,13 @@ def wind_inputs(
     n = series_length(duration_s, dtw)
     W = np.zeros((4, n))
     if turbulence and sigma_u > 0 and U_za > 0:
-        W[0] = random_phase_series(lambda f: S_u(f, sigma_u, L_u, U_za), duration_s, dtw, streams.u)
-        W[1] = random_phase_series(lambda f: S_v(f, sigma_v, L_v, U_za), duration_s, dtw, streams.v)
+        Su = partial(S_u, sigma_u=sigma_u, L_u=L_u, U=U_za)
+        Sv = partial(S_v, sigma_v=sigma_v, L_v=L_v, U=U_za)
+        W[0] = random_phase_series(Su, duration_s, dtw, streams.u, period_factor)
+        W[1] = random_phase_series(Sv, duration_s, dtw, streams.v, period_factor)
     if turbulence and res.sigma_w > 0 and U_za > 0:  # vertical_gusts effect
-        W[2] = random_phase_series(
-            lambda f: S_v(f, res.sigma_w, res.L_w, U_za), duration_s, dtw, streams.w
-        )
+        Sw = partial(S_v, sigma_v=res.sigma_w, L_v=res.L_w, U=U_za)
+        W[2] = random_phase_series(Sw, duration_s, dtw, streams.w, period_factor)
     if beta is not None:
         W[3] = beta[:n]
     check_series("W", W)
@@ -318,6 +322,7 @@ def anemometer_inputs(
     beta: FloatArray,
     direction_deg: float,
     turbulence: bool,
+    period_factor: float = PERIOD_FACTOR,
 ) -> AnemometerRaw:
     """What the anemometers see at ``heights`` (m): ``U(h) + u'_h`` and the vane
     ``direction + beta + atan2(v'_h, U(h) + u'_h)``; each height its own realisation with the
@@ -337,8 +342,8 @@ def anemometer_inputs(
             ru, rv = streams.anemometers[i]
             Su = partial(S_u, sigma_u=sigma_u, L_u=L_u, U=U_h)
             Sv = partial(S_v, sigma_v=SIGMA_V_RATIO * sigma_u, L_v=L_V_RATIO * L_u, U=U_h)
-            up = random_phase_series(Su, duration_s, dtw, ru)[:n]
-            vp = random_phase_series(Sv, duration_s, dtw, rv)[:n]
+            up = random_phase_series(Su, duration_s, dtw, ru, period_factor)[:n]
+            vp = random_phase_series(Sv, duration_s, dtw, rv, period_factor)[:n]
         speed[i] = U_h + up
         direc[i] = direction_deg + np.degrees(beta) + np.degrees(np.arctan2(vp, U_h + up))
     return AnemometerRaw(t_s=t, heights_m=tuple(heights), speed_mps=speed, direction_deg=direc)

@@ -221,7 +221,8 @@ def simulate_segment(
     X0 = static_equilibrium(Model(res, None, beta0=float(beta[0])))
     z_a = float(X0[6 * (res.n - 1) + 2])
     lat = lateral_coefficients(res, z_a)
-    W = wind_inputs(res, z_a, duration_s, dtw, streams, beta, turb)
+    pf = config.wind.period_factor
+    W = wind_inputs(res, z_a, duration_s, dtw, streams, beta, turb, pf)
     model = Model(res, W, dtw, lat)
     # the step of last resort of an IMEX step that fails in sub-steps too
     model.P[kn.P_HRK4] = config.rk4_step_fraction * rk4_stable_step(res)
@@ -260,7 +261,7 @@ def simulate_segment(
             progress(min((k_out - 1) * T_out, duration), duration)
 
     anem = anemometer_inputs(
-        res, heights, duration, dtw, streams, beta, config.wind.direction_deg, turb
+        res, heights, duration, dtw, streams, beta, config.wind.direction_deg, turb, pf
     )
     cg = out[:, kn.O_X : kn.O_X + 3].copy()
     eul = out[:, kn.O_EUL : kn.O_EUL + 3].copy()

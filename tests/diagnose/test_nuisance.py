@@ -162,3 +162,18 @@ def test_one_anemometer_s_intensity_is_the_reference_one_s():
     w = _tower_wind(np.random.default_rng(5), 1.0)
     one = replace(w, sigma_speed_by_height={10.0: w.sigma_u10_mps})
     assert pooled_intensity(one, 900.0) == w.intensity / intensity_estimate_ratio(900.0)
+
+
+def test_members_of_a_recording_see_a_wind_longer_than_their_record():
+    # a recording is a window of a longer process: the members configured from it repeat
+    # their wind after two segments (a member's means then scatter as a window's), unless
+    # asked otherwise; the simulator's own default stays periodic on the record
+    from pathlib import Path
+
+    from datas.diagnose.simsource import RECORD_PERIOD_FACTOR, configure_from_recording
+    from datas.postproc import analyze
+
+    a = analyze(Path(__file__).parents[2] / "fixtures" / "flight9-demo.mcap")
+    assert configure_from_recording(a)[0].wind.period_factor == RECORD_PERIOD_FACTOR == 2.0
+    assert configure_from_recording(a, period_factor=1.0)[0].wind.period_factor == 1.0
+    assert SimConfig().wind.period_factor == 1.0

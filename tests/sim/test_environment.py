@@ -96,3 +96,46 @@ def test_gauss_markov_sigma_and_correlation():
     r = np.mean(x[:, :-k] * x[:, k:]) / np.var(x)
     assert r == pytest.approx(math.exp(-1.0), abs=0.03)
     assert np.all(gauss_markov(0.0, tau, 10, dt, rng) == 0.0)
+
+
+def test_the_wind_params_period_reaches_the_aerostat_and_the_vanes():
+    # WindParams.period_factor 2: the aerostat's u', v' and each vane's reading have record
+    # means of variance S(0) / (2 T) (1 - T / P) (here within 35 %, 60 segments); periodic
+    # (the default) they have none
+    from datas.sim.config import SimConfig, WindParams, resolve
+    from datas.sim.environment import Streams, anemometer_inputs, wind_inputs
+
+    T, dt, z_a = 600.0, 0.2, 28.0
+    means: dict[float, list[np.ndarray]] = {1.0: [], 2.0: []}
+    for pf in means:
+        res = resolve(SimConfig(wind=WindParams(period_factor=pf)), 30.0)
+        for seed in range(60 if pf > 1 else 5):
+            st = Streams.from_seed(seed, 1)
+            W = wind_inputs(res, z_a, T, dt, st, period_factor=pf)[:2, :-1]
+            beta = np.zeros(W.shape[1] + 1)
+            vane = anemometer_inputs(res, (10.0,), T, dt, st, beta, 0.0, True, pf)
+            d = np.radians(vane.direction_deg[0, :-1])
+            means[pf].append(np.r_[W.mean(axis=1), np.arctan2(np.sin(d), np.cos(d)).mean()])
+    assert np.max(np.abs(np.array(means[1.0])[:, :2])) < 1e-9
+    res = resolve(SimConfig(), 30.0)
+    U_za = U_mean(z_a, res.U_ref, res.m_shear)
+    sigma_u = res.I * res.U_ref
+    L_u = L_u_esdu(z_a)
+    S0 = S_u(np.array([0.0]), sigma_u, L_u, U_za)[0]
+    var = np.var(np.array(means[2.0]), axis=0, ddof=1)
+    assert var[0] == pytest.approx(S0 / (2 * T) * 0.5, rel=0.35)
+    S0_v = S_v(np.array([0.0]), 0.78 * sigma_u, 0.5 * L_u, U_za)[0]
+    assert var[1] == pytest.approx(S0_v / (2 * T) * 0.5, rel=0.35)
+    U10, L10 = res.U_ref, 0.5 * L_u_esdu(10.0)
+    S0_10 = S_v(np.array([0.0]), 0.78 * sigma_u, L10, U10)[0]
+    assert var[2] == pytest.approx(S0_10 / (2 * T) * 0.5 / U10**2, rel=0.35)
+    assert WindParams().period_factor == 1.0
+
+
+@pytest.mark.parametrize("bad", [0.5, float("nan"), 100.0])
+def test_a_nonsense_period_is_refused_by_name(bad):
+    from datas.errors import ConfigError
+    from datas.sim.config import WindParams
+
+    with pytest.raises(ConfigError, match="period_factor"):
+        WindParams(period_factor=bad)

@@ -117,7 +117,7 @@ PERIOD_FACTOR = 1.0
 the record, as the baseline page's independent implementation evidently is (its eq. 3 C_D
 scatters 0.025 per flight; with a period of 8 records the tower's and the aerostat's
 record means scatter as a stationary process's and the analysis's 8-flight checks of eq. 3
-miss their 0.02)."""
+miss their 0.02). The default of ``WindParams.period_factor``."""
 
 
 def random_phase_series(
@@ -136,8 +136,8 @@ def random_phase_series(
 
     With ``period_factor`` > 1 the record's mean is not zero by construction: a window of
     length T of a stationary process has a mean of variance ``~ S(0) / (2 T)``, of which
-    the discrete sum keeps the fraction ``1 - T / P``. The diagnosis allows for flights made
-    so (:class:`datas.diagnose.simsource.Nuisance`).
+    the discrete sum keeps the fraction ``1 - T / P``. The diagnosis's members are made so
+    (``WindParams.period_factor``, :data:`datas.diagnose.simsource.RECORD_PERIOD_FACTOR`).
 
     Parameters
     ----------

@@ -115,6 +115,19 @@ def _listening(host: str, port: int, timeout_s: float = 0.3) -> bool:
     return False
 
 
+def _await_listening(
+    host: str, port: int, listening: bool, timeout_s: float = CONNECT_TIMEOUT_S
+) -> bool:
+    """Wait until ``host:port`` listens (or, ``listening`` False, no longer does); whether
+    it came to that within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while _listening(host, port, timeout_s=0.2) != listening:
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
 def _port_free(host: str, port: int) -> bool:
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
     with socket.socket(family, socket.SOCK_STREAM) as s:
@@ -245,12 +258,9 @@ def open_recording(
             raise ViewerError(f"cannot serve on {target.bind}:{target.port}: the port is in use")
         sink = rr.GrpcServerSink(bind_ip=target.bind, port=target.port)
         rec.set_sinks(sink, default_blueprint=blueprint)
-        deadline = time.monotonic() + CONNECT_TIMEOUT_S  # the server binds on its own thread
-        while not _listening(target.bind, target.port, timeout_s=0.2):
-            if time.monotonic() > deadline:
-                rec.disconnect()
-                raise ViewerError(f"the server did not listen on {target.bind}:{target.port}")
-            time.sleep(0.02)
+        if not _await_listening(target.bind, target.port, True):  # it binds on its own thread
+            rec.disconnect()
+            raise ViewerError(f"the server did not listen on {target.bind}:{target.port}")
         return rec, viewer_url(target.bind, target.port)
     url = _spawn(target)
     rec.connect_grpc(url, default_blueprint=blueprint)
@@ -280,13 +290,10 @@ def close_recording(
         error = str(e).splitlines()[0] if str(e) else type(e).__name__
     finally:
         rec.disconnect()
-    if target.kind == "serve":  # the server stops on its own thread, as it started
-        deadline = time.monotonic() + CONNECT_TIMEOUT_S
-        while _listening(target.bind, target.port, timeout_s=0.2):
-            if time.monotonic() > deadline:
-                error = error or f"the server still listens on {target.bind}:{target.port}"
-                break
-            time.sleep(0.02)
+    # the server stops on its own thread, as it started
+    if target.kind == "serve" and not _await_listening(target.bind, target.port, False):
+        if check:
+            raise ViewerError(f"the server still listens on {target.bind}:{target.port}")
     if error is not None and check:
         where = target.connect or (str(target.save) if target.save else target.kind)
         raise ViewerError(f"the recording did not reach {where}: {error}")
